@@ -1,0 +1,39 @@
+"""Detection settings (owned by the detect stage)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+
+SECTION = "detect"
+
+METHODS = ("ram-hog", "ram-haar", "ram-gradcode", "unwrap-hog")
+
+
+@dataclass(frozen=True)
+class DetectConfig:
+    """The polar sliding-window scan, threshold and polar non-maximum suppression."""
+
+    method: str = "ram-hog"  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
+    model: str = ""  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
+    threshold: float = 0.5  # minimum Platt posterior of a detection
+    nms_iou: float = 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
+    scale_steps: int = 1  # extra window scales on each side of the model-given size (± one step by default)
+    scale_step: float = 1.15  # ratio between neighbouring window scales
+    radial_stride: float = 0.125  # scan step along the radius, as a fraction of the window's radial length
+    angular_stride: float = 0.25  # scan step along the angle, as a fraction of the window's angular width
+    frame_step: int = 1  # detect on every n-th frame
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise ConfigError(f"config key 'detect.method': {self.method!r} is not one of {', '.join(METHODS)}")
+        if not 0.0 <= self.threshold <= 1.0:
+            raise ConfigError(f"config key 'detect.threshold': {self.threshold} not in [0, 1]")
+        if not 0.0 < self.nms_iou < 1.0:
+            raise ConfigError(f"config key 'detect.nms_iou': {self.nms_iou} not in (0, 1)")
+        if self.frame_step < 1:
+            raise ConfigError(f"config key 'detect.frame_step': {self.frame_step} must be >= 1")
+
+
+Section = DetectConfig

@@ -1,0 +1,33 @@
+"""Linear SVM training settings (owned by the train-svm stage)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+
+SECTION = "train_svm"
+
+
+@dataclass(frozen=True)
+class SvmConfig:
+    """Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior."""
+
+    name: str = ""  # models/<name>/; empty = the features name
+    c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)  # candidate C values, chosen by cross-validation
+    cv_folds: int = 5  # folds of the C cross-validation
+    hard_negative_rounds: int = 2  # rounds of mining false positives on person-free regions of training frames
+    hard_negatives_per_round: int = 4000  # cap on mined windows added per round
+    platt_holdout: float = 0.2  # fraction of samples held out to fit the Platt sigmoid
+    seed: int = 0  # seed of every random draw of this stage
+
+    def __post_init__(self):
+        if not self.c_grid or any(c <= 0 for c in self.c_grid):
+            raise ConfigError(f"config key 'train_svm.c_grid': {list(self.c_grid)} must be positive numbers")
+        if self.cv_folds < 2:
+            raise ConfigError(f"config key 'train_svm.cv_folds': {self.cv_folds} must be >= 2")
+        if not 0.0 < self.platt_holdout < 0.9:
+            raise ConfigError(f"config key 'train_svm.platt_holdout': {self.platt_holdout} not in (0, 0.9)")
+
+
+Section = SvmConfig
