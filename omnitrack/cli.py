@@ -420,7 +420,7 @@ Examples:
 @click.argument("gt", type=click.Path(path_type=Path))
 @click.option("--predictions", type=click.Path(path_type=Path), default=None,
               help="Predictions folder/file [default: <workspace>/detections and <workspace>/tracks].")
-@click.option("--match", type=click.Choice(["polar", "rotated", "centre"]), default=None,
+@click.option("--match", type=click.Choice(["auto", "polar", "rotated", "aabb", "centre"]), default=None,
               help="How boxes are matched [default: evaluate.match].")
 @click.option("--fail-under", "fail_under", multiple=True, metavar="METRIC=VALUE",
               help="Exit 3 when an overall metric is below VALUE (repeatable).")

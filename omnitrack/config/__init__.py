@@ -273,6 +273,8 @@ def default_yaml() -> str:
            "# Copy the keys you want to change into <workspace>/config.yaml (overrides only).", ""]
     for name, cls in section_classes().items():
         doc = (inspect.getdoc(cls) or "").splitlines()
+        if doc and doc[0].startswith(cls.__name__ + "("):  # dataclass's generated signature, not a real docstring
+            doc = []
         out.append(f"{name}:" + (f"  # {doc[0]}" if doc else ""))
         comments = _field_comments(cls)
         inst = cls()
