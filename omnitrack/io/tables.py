@@ -55,12 +55,25 @@ def _read(path: str | Path, columns) -> np.ndarray:
     if missing:
         raise ArtefactError(f"{path}: header lacks column(s) {', '.join(missing)}; expected {','.join(columns)}")
     idx = [head.index(c) for c in columns]
+    body = [ln for ln in lines[1:] if ln.strip()]
+    if body:
+        try:  # fast path: one vectorised parse
+            arr = np.loadtxt(io.StringIO("\n".join(body)), delimiter=",", ndmin=2, dtype=np.float64)
+            if arr.shape[1] >= len(head):
+                out = np.zeros(len(arr), dtype=_dtype(columns))
+                for c, i in zip(columns, idx):
+                    out[c] = arr[:, i].astype(np.int64) if c in _INT_COLUMNS else arr[:, i]
+                return out
+        except ValueError:
+            pass  # the slow path below names the bad line
     out = np.zeros(len(lines) - 1, dtype=_dtype(columns))
     n = 0
     for ln, line in enumerate(lines[1:], start=2):
         if not line.strip():
             continue
         parts = line.split(",")
+        if len(parts) < len(head):
+            raise ArtefactError(f"{path}: line {ln} has {len(parts)} fields, the header has {len(head)}")
         try:
             for c, i in zip(columns, idx):
                 out[n][c] = int(float(parts[i])) if c in _INT_COLUMNS else float(parts[i])

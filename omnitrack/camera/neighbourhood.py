@@ -1,0 +1,239 @@
+"""Parameterised neighbourhood mapping (thesis §5.2–5.3): where and how big a standing person is in the image.
+
+The person is a vertical cylinder of diameter ``person_width`` from the floor to ``person_height``, at horizontal
+distance D from the mirror axis; the camera's effective viewpoint is ``height_m`` (H_c) above the floor. In the
+camera frame (base.py) a world point at height z above the floor, distance D, azimuth φ is
+
+    ceiling mount (+z looks down):  (D cos φ, D sin φ, H_c − z)
+    floor mount   (+z looks up):    (D cos φ, D sin φ, z − H_c)
+
+and its pixel is ``cam.project`` of that point — the real model, distortion included, no small-angle shortcut.
+For an axially symmetric model the image radius increases with the ray's angle from the axis, and that angle is
+monotone in both D and z, so the radial extremes of the cylinder are its four "corner" generators (near/far side ×
+feet/head): ``r_in``/``r_out`` are the smallest/largest of their radii. The angular width is that of the cylinder's
+two tangent generators, seen from the axis at ``±asin(w / 2D)`` about φ (a flat plate of width w would give the
+thesis's ``2·atan(w / 2D)``), measured as image polar angles of their projections.
+
+Ceiling mount: feet at ``r_in``, head at ``r_out`` (head outward). Floor mount: head at ``r_in`` (inward).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ArtefactError
+from ..geometry import angle_diff, wrap_angle
+from .base import CameraModel
+
+# Documented fall-backs matching the thesis's adult (§5.3); stage code passes the config's values.
+PERSON_HEIGHT_M = 1.7
+PERSON_WIDTH_M = 0.5
+
+
+def _camera_height(cam: CameraModel, height_m):
+    h = height_m if height_m is not None else cam.height_m
+    if h is None:
+        raise ArtefactError("camera.yaml has no height_m (viewpoint height above the floor, metres); set height_m "
+                            "in camera.yaml or pass height_m to the neighbourhood mapping")
+    if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
+        raise ArtefactError(f"height_m = {h!r} must be a positive number of metres; fix height_m")
+    return float(h)
+
+
+def world_to_camera(D, azimuth, z, height_m: float, mount: str) -> np.ndarray:
+    """Camera-frame points (N, 3) of world points at horizontal distance ``D`` (m) from the axis, ``azimuth``
+    (rad) and height ``z`` (m) above the floor (broadcast together)."""
+    D, azimuth, z = np.broadcast_arrays(np.asarray(D, float), np.asarray(azimuth, float), np.asarray(z, float))
+    Z = (height_m - z) if mount == "ceiling" else (z - height_m)
+    return np.stack([(D * np.cos(azimuth)).ravel(), (D * np.sin(azimuth)).ravel(), Z.ravel()], axis=1)
+
+
+def person_polar_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGHT_M,
+                     person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
+                     azimuth: float = 0.0):
+    """Polar extent of a standing person at horizontal distance(s) ``D`` (m) and world ``azimuth``:
+    ``(theta, dtheta, r_in, r_out)`` arrays (theta = image polar angle of the person's axis). NaN where some part
+    of the person is not imaged by the model, or where ``D <= person_width/2`` (the person stands on the axis)."""
+    if not cam.is_parametric:
+        raise ArtefactError(f"camera model {cam.model!r} has no ray model; person_polar_box needs a mei or "
+                            f"scaramuzza camera (annulus cameras use their fitted size: NeighbourhoodMap)")
+    Hc = _camera_height(cam, height_m)
+    mount = mount or cam.mount
+    D = np.atleast_1d(np.asarray(D, dtype=np.float64))
+    hw = 0.5 * person_width
+    n = D.size
+    with np.errstate(invalid="ignore"):
+        ok = D > hw
+    Dn = np.where(ok, D, 2 * hw + 1.0)
+    # radial corners: near/far generator × feet/head (4 per D)
+    rho = np.stack([Dn - hw, Dn - hw, Dn + hw, Dn + hw], axis=1)
+    zz = np.broadcast_to(np.array([0.0, person_height, 0.0, person_height]), rho.shape)
+    pts = world_to_camera(rho, azimuth, zz, Hc, mount)
+    th_c, r_c = cam.to_polar(cam.project(pts))
+    r_c = r_c.reshape(n, 4)
+    # tangent generators at ±asin(hw/D), at feet / mid / head
+    half = np.arcsin(np.clip(hw / Dn, -1.0, 1.0))
+    t = np.sqrt(np.maximum(Dn * Dn - hw * hw, 0.0))
+    az = azimuth + np.stack([-half, -half, -half, half, half, half], axis=1)
+    zt = np.broadcast_to(np.array([0.0, 0.5, 1.0, 0.0, 0.5, 1.0]) * person_height, az.shape)
+    tp = world_to_camera(np.repeat(t[:, None], 6, axis=1), az, zt, Hc, mount)
+    th_t, _ = cam.to_polar(cam.project(tp))
+    th_t = th_t.reshape(n, 6)
+    # axis of the person at mid height: the box's polar angle
+    axis = world_to_camera(Dn, azimuth, 0.5 * person_height, Hc, mount)
+    th_axis, _ = cam.to_polar(cam.project(axis))
+    d = angle_diff(th_t, th_axis[:, None])
+    lo, hi = d.min(axis=1), d.max(axis=1)
+    theta = wrap_angle(th_axis + 0.5 * (lo + hi))
+    dtheta = hi - lo
+    r_in = r_c.min(axis=1)
+    r_out = r_c.max(axis=1)
+    good = ok & np.all(np.isfinite(r_c), axis=1) & np.all(np.isfinite(th_t), axis=1) & np.isfinite(th_axis)
+    nan = np.nan
+    return (np.where(good, theta, nan), np.where(good, dtheta, nan), np.where(good, r_in, nan),
+            np.where(good, r_out, nan))
+
+
+def stretch(cam: CameraModel, r, theta=None):
+    """``(J_rad, J_tan)`` in px/rad at image radius ``r``: radial pixels per radian of ray angle from the axis
+    (dr/dα) and pixels per radian of azimuth. Without ``theta`` the model's axially symmetric profile is used
+    (J_tan = r); with ``theta`` (image polar angle) both are finite differences of the full model there."""
+    r = np.asarray(r, dtype=np.float64)
+    if theta is None:
+        a = cam.ray_angle(r)
+        h = 1e-6
+        lo = np.maximum(a - h, 0.0)
+        hi = a + h
+        J_rad = (cam.radius_of_angle(hi) - cam.radius_of_angle(lo)) / (hi - lo)
+        return J_rad, np.where(np.isfinite(a), r, np.nan)
+    theta = np.broadcast_to(np.asarray(theta, dtype=np.float64), r.shape).ravel()
+    rr = r.ravel()
+    rays = cam.unproject(cam.from_polar(theta, rr))
+    alpha = np.arctan2(np.hypot(rays[:, 0], rays[:, 1]), rays[:, 2])
+    phi = np.arctan2(rays[:, 1], rays[:, 0])
+    h = 1e-6
+
+    def ray(a, p):
+        return np.stack([np.sin(a) * np.cos(p), np.sin(a) * np.sin(p), np.cos(a)], axis=1)
+
+    a_lo = np.maximum(alpha - h, 0.0)
+    a_hi = alpha + h
+    J_rad = np.linalg.norm(cam.project(ray(a_hi, phi)) - cam.project(ray(a_lo, phi)), axis=1) / (a_hi - a_lo)
+    J_tan = np.linalg.norm(cam.project(ray(alpha, phi + h)) - cam.project(ray(alpha, phi - h)), axis=1) / (2 * h)
+    return J_rad.reshape(r.shape), J_tan.reshape(r.shape)
+
+
+class NeighbourhoodMap:
+    """Person box as a function of its mid radius ``r0 = (r_in + r_out)/2``, vectorised, for the detector's scan
+    and the tracker's window size.
+
+    Parametric cameras: :func:`person_polar_box` tabulated over D (log-spaced from just beyond ``w/2`` to
+    ``d_max``) and averaged over ``n_azimuths`` world azimuths (identical for symmetric models), then interpolated
+    in r0. Only the longest run of D over which r0 is strictly monotone is kept (always all of it for a ceiling
+    mount; for a floor mount people converge on the horizon circle as D grows and the near end is kept).
+    Annulus cameras: their fitted ``size_fit`` polynomials.
+    """
+
+    def __init__(self, cam: CameraModel, person_height: float = PERSON_HEIGHT_M,
+                 person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
+                 n: int = 512, n_azimuths: int = 8, d_max: float | None = None):
+        self.cam = cam
+        self.person_height = float(person_height)
+        self.person_width = float(person_width)
+        self.mount = mount or cam.mount
+        if not cam.is_parametric:
+            if getattr(cam, "size_fit", None) is None:
+                raise ArtefactError("annulus camera has no size_fit; fit the person size from annotations "
+                                    "(AnnulusCamera.fit_person_size) or calibrate a parametric camera")
+            self.height_m = cam.height_m
+            self.table = None
+            return
+        self.height_m = _camera_height(cam, height_m)
+        hw = 0.5 * self.person_width
+        d_max = float(d_max) if d_max is not None else 100.0 * self.height_m
+        D = np.geomspace(hw * 1.02 + 1e-3, d_max, int(n))
+        boxes = []
+        for az in np.linspace(0.0, 2 * np.pi, int(n_azimuths), endpoint=False):
+            _, dth, rin, rout = person_polar_box(cam, D, person_height=self.person_height,
+                                                 person_width=self.person_width, height_m=self.height_m,
+                                                 mount=self.mount, azimuth=az)
+            boxes.append(np.stack([rin, rout, dth], axis=1))
+        b = np.mean(np.stack(boxes), axis=0)  # NaN anywhere → NaN
+        r0 = 0.5 * (b[:, 0] + b[:, 1])
+        lo, hi = _longest_monotone_run(r0)
+        if hi - lo < 2:
+            raise ArtefactError(f"no standing person ({self.person_height} m) is imaged by this camera at height "
+                                f"{self.height_m} m ({self.mount} mount); check mount and height_m")
+        sl = slice(lo, hi)
+        order = np.argsort(r0[sl])
+        self.table = {"D": D[sl][order], "r0": r0[sl][order], "r_in": b[sl, 0][order], "r_out": b[sl, 1][order],
+                      "dtheta": b[sl, 2][order]}
+
+    def box_at_radius(self, r0):
+        """``(r_in, r_out, dtheta)`` of a standing person whose box's mid radius is ``r0``; NaN outside
+        :meth:`radius_range` (``full=False``)."""
+        r0 = np.asarray(r0, dtype=np.float64)
+        if self.table is None:
+            return self.cam.person_size(r0)
+        t = self.table
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(r0) | (r0 < t["r0"][0]) | (r0 > t["r0"][-1])
+        out = []
+        for k in ("r_in", "r_out", "dtheta"):
+            v = np.interp(np.where(bad, t["r0"][0], r0), t["r0"], t[k])
+            out.append(np.where(bad, np.nan, v))
+        return tuple(out)
+
+    def distance_at_radius(self, r0):
+        """Horizontal distance D (m) of the person whose box has mid radius ``r0`` (parametric cameras)."""
+        if self.table is None:
+            raise ArtefactError("an annulus camera has no metric model; distance_at_radius needs mei or scaramuzza")
+        r0 = np.asarray(r0, dtype=np.float64)
+        t = self.table
+        with np.errstate(invalid="ignore"):
+            bad = ~np.isfinite(r0) | (r0 < t["r0"][0]) | (r0 > t["r0"][-1])
+        return np.where(bad, np.nan, np.interp(np.where(bad, t["r0"][0], r0), t["r0"], t["D"]))
+
+    def radius_range(self, full: bool = True) -> tuple[float, float]:
+        """``(lo, hi)`` of r0 to scan. ``full``: the whole box lies inside the camera's annulus; otherwise every
+        r0 with a defined box."""
+        r_min, r_max = self.cam.annulus
+        if self.table is None:
+            lo, hi = (float(v) for v in self.cam.size_fit["r0_range"])
+            grid = np.linspace(lo, hi, 2048)
+        else:
+            grid = self.table["r0"]
+            lo, hi = float(grid[0]), float(grid[-1])
+        if not full:
+            return (max(lo, r_min), min(hi, r_max)) if self.table is None else (lo, hi)
+        rin, rout, _ = self.box_at_radius(grid)
+        inside = (rin >= r_min) & (rout <= r_max)
+        if not np.any(inside):
+            return (math.nan, math.nan)
+        idx = np.nonzero(inside)[0]
+        return float(grid[idx[0]]), float(grid[idx[-1]])
+
+
+def _longest_monotone_run(r0: np.ndarray) -> tuple[int, int]:
+    """[lo, hi) of the longest run of finite samples whose values are strictly monotone (either way)."""
+    best = (0, 0)
+    n = len(r0)
+    i = 0
+    while i < n:
+        if not np.isfinite(r0[i]):
+            i += 1
+            continue
+        j = i + 1
+        sign = 0
+        while j < n and np.isfinite(r0[j]):
+            s = np.sign(r0[j] - r0[j - 1])
+            if s == 0 or (sign != 0 and s != sign):
+                break
+            sign = s
+            j += 1
+        if j - i > best[1] - best[0]:
+            best = (i, j)
+        i = max(j - 1, i + 1)  # a turning point starts the next run
+    return best

@@ -1,0 +1,166 @@
+
+import numpy as np
+import pytest
+
+from omnitrack.camera import AnnulusCamera, MeiCamera, NeighbourhoodMap, get_preset, person_polar_box, stretch
+from omnitrack.camera.neighbourhood import world_to_camera
+from omnitrack.errors import ArtefactError
+from omnitrack.geometry import angle_diff
+
+H_PERSON, W_PERSON = 1.7, 0.5
+
+
+def distorted_mei(mount, height_m, symmetric=True):
+    kw = dict(k1=-0.04, k2=0.004) if symmetric else dict(k1=-0.04, k2=0.004, p1=0.002, p2=-0.001, s=0.4)
+    fy = 211.0 if symmetric else 213.0
+    return MeiCamera(xi=0.85, fx=211.0, fy=fy, **kw, image_size=(640, 640), centre=(319.5, 319.5),
+                     annulus=(25, 307), mount=mount, height_m=height_m)
+
+
+def cameras(mount, height_m):
+    return {
+        "mei-distorted": distorted_mei(mount, height_m),
+        "parabolic": get_preset("parabolic", mount=mount, height_m=height_m),
+        "scaramuzza": get_preset("fisheye", mount=mount, height_m=height_m),
+    }
+
+
+def brute_force_box(cam, D, azimuth, height_m, mount, n_circle=2880, n_height=61):
+    """Project a dense sampling of the person's cylinder surface; its polar extent."""
+    a = np.linspace(0, 2 * np.pi, n_circle, endpoint=False)
+    z = np.linspace(0, H_PERSON, n_height)
+    cx = D * np.cos(azimuth) + 0.5 * W_PERSON * np.cos(a)
+    cy = D * np.sin(azimuth) + 0.5 * W_PERSON * np.sin(a)
+    rho = np.hypot(cx, cy)
+    az = np.arctan2(cy, cx)
+    pts = world_to_camera(rho[None, :], az[None, :], z[:, None], height_m, mount)
+    pix = cam.project(pts)
+    assert np.isfinite(pix).all()
+    th, r = cam.to_polar(pix)
+    axis = cam.to_polar(cam.project(world_to_camera(D, azimuth, 0.5 * H_PERSON, height_m, mount)))[0]
+    d = angle_diff(th, axis[0])
+    return r.min(), r.max(), d.max() - d.min()
+
+
+CASES = [("ceiling", 3.0, (0.8, 1.5, 3.0, 6.0)), ("floor", 1.0, (2.5, 4.0, 8.0))]
+
+
+@pytest.mark.parametrize("mount, height_m, distances", CASES)
+@pytest.mark.parametrize("name", ["mei-distorted", "parabolic", "scaramuzza"])
+def test_closed_form_and_map_match_brute_force_cylinder(name, mount, height_m, distances):
+    cam = cameras(mount, height_m)[name]
+    nm = NeighbourhoodMap(cam, person_height=H_PERSON, person_width=W_PERSON)
+    checked = 0
+    for D in distances:
+        for az in (0.3, 2.0, 4.4):
+            rin_bf, rout_bf, dth_bf = brute_force_box(cam, D, az, height_m, mount)
+            _, dth, rin, rout = person_polar_box(cam, [D], person_height=H_PERSON, person_width=W_PERSON, azimuth=az)
+            assert rin[0] == pytest.approx(rin_bf, rel=1e-3)
+            assert rout[0] == pytest.approx(rout_bf, rel=1e-3)
+            assert dth[0] == pytest.approx(dth_bf, rel=1e-3)
+            r0 = 0.5 * (rin_bf + rout_bf)
+            lo, hi = nm.table["r0"][[0, -1]]
+            if lo <= r0 <= hi:
+                m_in, m_out, m_dth = nm.box_at_radius(r0)
+                assert m_in == pytest.approx(rin_bf, rel=0.01)
+                assert m_out == pytest.approx(rout_bf, rel=0.01)
+                assert m_dth == pytest.approx(dth_bf, rel=0.01)
+                assert nm.distance_at_radius(r0) == pytest.approx(D, rel=0.01)
+                checked += 1
+    assert checked >= 3 * len(distances) - 3
+
+
+def test_asymmetric_distortion_per_azimuth_box_matches_brute_force():
+    cam = distorted_mei("ceiling", 3.0, symmetric=False)
+    for D in (1.0, 4.0):
+        for az in np.linspace(0, 2 * np.pi, 5, endpoint=False):
+            bf = brute_force_box(cam, D, az, 3.0, "ceiling")
+            _, dth, rin, rout = person_polar_box(cam, [D], azimuth=az, person_height=H_PERSON, person_width=W_PERSON)
+            np.testing.assert_allclose([rin[0], rout[0], dth[0]], bf, rtol=0.01)
+
+
+@pytest.mark.parametrize("mount, height_m", [("ceiling", 3.0), ("floor", 1.0)])
+def test_head_direction_follows_mount(mount, height_m):
+    cam = get_preset("hyperbolic", mount=mount, height_m=height_m)
+    D = 4.0
+    feet = cam.to_polar(cam.project(world_to_camera(D, 1.0, 0.0, height_m, mount)))[1][0]
+    head = cam.to_polar(cam.project(world_to_camera(D, 1.0, H_PERSON, height_m, mount)))[1][0]
+    assert (head > feet) == (mount == "ceiling")
+
+
+def test_closed_form_thesis_angles_for_a_thin_person():
+    """w → 0: r_in/r_out are r(atan2(D, H_c)) and r(atan2(D, H_c − h)), dtheta = 2 asin(w/2D) ≈ 2 atan(w/2D)."""
+    cam = get_preset("parabolic")
+    g = cam.fx
+    D = np.array([1.0, 2.0, 5.0])
+    _, dth, rin, rout = person_polar_box(cam, D, person_height=1.7, person_width=1e-4)
+    np.testing.assert_allclose(rin, g * np.tan(np.arctan2(D, 3.0) / 2), rtol=1e-4)
+    np.testing.assert_allclose(rout, g * np.tan(np.arctan2(D, 3.0 - 1.7) / 2), rtol=1e-4)
+    np.testing.assert_allclose(dth, 2 * np.arcsin(0.5e-4 / D), rtol=1e-6)
+
+
+def test_stretch_matches_thesis_closed_form_and_full_model():
+    cam = get_preset("hyperbolic")
+    xi, g = cam.xi, cam.fx
+    th = np.linspace(0.2, 1.6, 15)
+    r = cam.radius_of_angle(th)
+    J_rad, J_tan = stretch(cam, r)
+    np.testing.assert_allclose(J_rad, g * (1 + xi * np.cos(th)) / (np.cos(th) + xi) ** 2, rtol=1e-6)
+    np.testing.assert_allclose(J_tan, g * np.sin(th) / (np.cos(th) + xi), rtol=1e-12)
+    J_rad2, J_tan2 = stretch(cam, r, theta=np.linspace(0, 6, 15))
+    np.testing.assert_allclose(J_rad2, J_rad, rtol=1e-5)
+    np.testing.assert_allclose(J_tan2, J_tan, rtol=1e-5)
+    # Scaramuzza: J_rad = (ρ² + f²) / (ρ f' − f) (thesis §3.2, sensor units = pixels when c, d, e = 1, 0, 0)
+    fe = get_preset("fisheye")
+    rho = np.linspace(10, 300, 12)
+    f = fe.f(rho)
+    df = np.polynomial.polynomial.polyval(rho, np.polynomial.polynomial.polyder(fe.pol))
+    J_rad, J_tan = stretch(fe, rho)
+    np.testing.assert_allclose(J_rad, (rho ** 2 + f ** 2) / (rho * df - f), rtol=1e-5)
+    np.testing.assert_allclose(J_tan, rho)
+
+
+def test_radius_range_keeps_whole_box_in_annulus():
+    cam = get_preset("hyperbolic")
+    nm = NeighbourhoodMap(cam)
+    lo, hi = nm.radius_range()
+    rin, rout, _ = nm.box_at_radius(np.linspace(lo, hi, 50))
+    assert np.all(rin >= cam.annulus[0] - 1e-9) and np.all(rout <= cam.annulus[1] + 1e-9)
+    rin, rout, _ = nm.box_at_radius([lo - 2.0, hi + 2.0])
+    assert rin[0] < cam.annulus[0] or rout[1] > cam.annulus[1] or np.isnan(rin).any()
+    assert np.isnan(nm.box_at_radius([-1.0])[0]).all()
+
+
+def test_neighbourhood_needs_height():
+    cam = get_preset("parabolic", height_m=None)
+    with pytest.raises(ArtefactError, match="no height_m"):
+        NeighbourhoodMap(cam)
+    assert NeighbourhoodMap(cam, height_m=2.5).height_m == 2.5
+
+
+def test_annulus_camera_size_fit_is_robust_and_serves_the_map():
+    rng = np.random.default_rng(0)
+    r0 = rng.uniform(40, 260, 200)
+    H = 10 + 0.4 * r0 - 4e-4 * r0 ** 2
+    dth = 0.6 - 1.5e-3 * r0
+    H_obs = H + rng.normal(0, 0.5, r0.size)
+    H_obs[:20] += 60  # gross annotation errors
+    boxes = np.stack([rng.uniform(0, 6, r0.size), dth + rng.normal(0, 0.003, r0.size), r0 - H_obs / 2,
+                      r0 + H_obs / 2], axis=1)
+    cam = AnnulusCamera(image_size=(640, 640), centre=(320, 320), annulus=(20, 300)).fit_person_size(boxes)
+    np.testing.assert_allclose(cam.size_fit["radial_extent"], [10, 0.4, -4e-4], rtol=0.1, atol=0.6)
+    rin, rout, d = cam.person_size([100.0, 200.0])
+    np.testing.assert_allclose(rout - rin, 10 + 0.4 * np.array([100, 200]) - 4e-4 * np.array([100, 200]) ** 2,
+                               rtol=0.02)
+    np.testing.assert_allclose(0.5 * (rin + rout), [100, 200])
+    np.testing.assert_allclose(d, 0.6 - 1.5e-3 * np.array([100, 200]), rtol=0.02)
+    assert np.isnan(cam.person_size([10.0])[0]).all()  # outside the fitted range
+    # plain least squares is dragged by the outliers; the robust fit is not
+    ls = np.polynomial.Polynomial.fit(r0, H_obs, 2).convert().coef
+    assert abs(np.polynomial.polynomial.polyval(150, ls) - (10 + 60 - 9)) > 3
+    nm = NeighbourhoodMap(cam)
+    np.testing.assert_array_equal(nm.box_at_radius([150.0])[2], cam.person_size([150.0])[2])
+    lo, hi = nm.radius_range()
+    assert cam.size_fit["r0_range"][0] <= lo < hi <= cam.size_fit["r0_range"][1]
+    with pytest.raises(ArtefactError, match="no size_fit"):
+        NeighbourhoodMap(AnnulusCamera(image_size=(64, 64), centre=(32, 32), annulus=(1, 30)))
