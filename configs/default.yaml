@@ -1,0 +1,132 @@
+# omnitrack default configuration — GENERATED from omnitrack/config/*.py by `make config`; do not edit.
+# Copy the keys you want to change into <workspace>/config.yaml (overrides only).
+
+synth:  # What ``omnitrack synth`` renders: the preset, its overrides, and the ranges every sequence's look is drawn from.
+  preset: demo  # demo | visible | thermal | mixed | boards
+  seed: 0  # master seed: the same seed gives identical files
+  sequences: 0  # sequences per split (train and test each); 0 = the preset's count
+  frames: 0  # frames per sequence; 0 = the preset's count
+  fps: 10.0  # frame rate of the rendered sequences
+  size: 0  # image width = height in pixels; 0 = the preset's size(s)
+  camera_preset: preset  # preset | hyperbolic | parabolic | fisheye: the rig when no --camera is given
+  mount: preset  # preset | ceiling | floor
+  height_m: 0.0  # camera height above the floor in metres; 0 = the preset's (drawn per rig)
+  modality: preset  # preset | visible | thermal | mixed (half visible, half thermal)
+  polarity_fraction: 0.34  # fraction of thermal sequences with switched polarity (background warmer)
+  people: [1, 6]  # min, max people per sequence
+  clutter: [4, 12]  # min, max clutter objects per room
+  noise: [0.004, 0.03]  # range of the sensor noise std (fraction of full scale)
+  blur: [0.3, 1.3]  # range of the gaussian blur sigma (pixels) when a sequence is blurred
+  blur_probability: 0.5  # probability that a visible sequence is blurred (thermal always is, a little)
+  contrast: [0.55, 1.0]  # range of the contrast factor (1 = full, lower = washed out)
+  vignetting: [0.0, 0.45]  # range of the darkening at the mirror rim
+  rapid_fraction: 0.2  # fraction of people whose path includes running bursts
+  boards: 0  # checkerboard views to render into boards/ (0 = none; the boards preset uses 12)
+  board_pattern: [7, 5]  # inner corners (columns, rows) of the rendered checkerboard
+  board_square: 0.06  # checkerboard square size in metres
+  write_video: true  # write videos/<seq>.mp4
+  write_frames: true  # write frames/<seq>/000000.png (lossless; what the tests and seeds check)
+  min_pixels: 30  # people with fewer unoccluded pixels inside the annulus are left out of the annotations
+  min_in_annulus: 0.25  # people with a smaller fraction of their body inside the annulus are left out
+  tile: 16  # renderer culling tile size in pixels
+  preview_frames: 8  # frames on the --preview contact sheet
+
+calibrate:  # Camera calibration from checkerboards, or mirror-rim detection for uncalibrated rigs.
+  model: auto  # mei | scaramuzza | auto (fit both, keep the lower leave-one-view-out error) | annulus
+  pattern: [0, 0]  # inner corners (cols, rows) of the board; 0x0 = must be given on the CLI
+  square: 0.0  # board square size in the unit you want extrinsics in (e.g. mm); 0 = given on the CLI
+  robust_loss: soft_l1  # scipy least_squares loss for the refinement: linear | soft_l1 | huber | cauchy
+  mount: ceiling  # ceiling (camera looks down) | floor (camera looks up); recorded in camera.yaml
+  height_m: 3.0  # height of the effective viewpoint above the floor, metres (person-size model)
+
+extract_features:  # Positive and negative training windows and the descriptor computed on them.
+  descriptor: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (the panorama + OpenCV HOG baseline)
+  name: ''  # features/<name>.npz; empty = the descriptor name
+  min_visibility: 0.6  # annotated people less visible than this are not used as positives
+  jitter: 2  # jittered copies per positive (small shifts in angle/radius/scale)
+  polarity_flip: true  # add polarity-inverted copies of thermal positives (255 - I)
+  negatives_per_frame: 20  # random person-free windows per training frame
+  frame_step: 2  # use every n-th annotated frame
+  seed: 0  # seed of every random draw of this stage
+
+train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
+  name: ''  # models/<name>/; empty = the features name
+  c_grid: [0.001, 0.01, 0.1, 1.0]  # candidate C values, chosen by cross-validation
+  cv_folds: 5  # folds of the C cross-validation
+  hard_negative_rounds: 2  # rounds of mining false positives on person-free regions of training frames
+  hard_negatives_per_round: 4000  # cap on mined windows added per round
+  platt_holdout: 0.2  # fraction of samples held out to fit the Platt sigmoid
+  seed: 0  # seed of every random draw of this stage
+
+detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.
+  method: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
+  model: ''  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
+  threshold: 0.5  # minimum Platt posterior of a detection
+  nms_iou: 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
+  scale_steps: 1  # extra window scales on each side of the model-given size (± one step by default)
+  scale_step: 1.15  # ratio between neighbouring window scales
+  radial_stride: 0.125  # scan step along the radius, as a fraction of the window's radial length
+  angular_stride: 0.25  # scan step along the angle, as a fraction of the window's angular width
+  frame_step: 1  # detect on every n-th frame
+
+track:
+  tracker: polar-pf  # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)
+  seed: 0  # seed of the numpy Generator driving every particle draw
+  min_prob: 0.3  # detections with Platt prob below this are ignored
+  n_particles: 200  # particles per person at birth and when tracking is easy
+  n_min: 100  # lower bound of the adaptive particle count
+  n_max: 1000  # upper bound of the adaptive particle count
+  adapt_particles: neff  # "neff" (double on trouble, halve back), "kld" (KLD-sampling) or "off"
+  kld_epsilon: 0.05  # KLD-sampling error bound ε
+  kld_z: 2.326  # KLD-sampling upper quantile z_{1−δ} (δ = 0.01)
+  kld_bin: 0.2  # KLD histogram bin, fraction of the person size
+  sigma_phi_deg: 0.5  # azimuth process noise per frame, degrees (floor of the angular noise)
+  sigma_tan: 0.06  # tangential position noise per frame, fraction of the person width W
+  sigma_rad: 0.06  # radial position noise per frame, fraction of the person length L
+  sigma_elev_deg: 0.2  # elevation process noise per frame, degrees (camera mode only, floor)
+  sigma_vel: 0.02  # angular/radial velocity noise per frame², fraction of the person size
+  sigma_scale: 0.02  # log-scale random-walk noise per frame
+  velocity_damping: 0.9  # ω ← damping·ω each frame (1 = pure constant velocity)
+  mix_cv: 0.7  # proposal mixture: constant angular velocity share
+  mix_rw: 0.2  # proposal mixture: random walk with larger noise share
+  mix_stop: 0.1  # proposal mixture: stop / reverse share (ω → 0 or −ω)
+  rw_factor: 3.0  # noise multiplier of the random-walk mode
+  noise_inflate: 2.0  # process-noise factor applied per frame when the likelihood drops
+  noise_cap: 8.0  # maximum process-noise inflation
+  lik_low: 0.05  # inflate when the best particle's likelihood is below this ...
+  neff_low: 0.0  # ... or N_eff / N falls below this (0 = off; 0.2 hurt on WEPDTOF)
+  resample_neff: 0.5  # systematic resampling when N_eff / N < this
+  init_spread: 0.15  # particle spread at birth, fraction of the person size
+  obs_sigma: 0.1  # detection likelihood std, fraction of the person size
+  obs_size_sigma: 0.2  # detection likelihood std of log scale
+  obs_floor: 0.001  # likelihood floor (clutter / outlier term)
+  kappa: 3.0  # sharpening exponent of the appearance posterior, p^κ
+  gate: 0.8  # association gate: normalised distance in person sizes
+  gate_growth: 0.1  # gate widening per missed frame (lost tracks), person sizes
+  gate_max: 3.0  # widest gate
+  miss_penalty: 0.05  # cost added per missed frame, so fresh tracks win ties
+  birth_k: 3  # consistent detections before a tentative track is confirmed
+  birth_misses: 1  # misses tolerated while tentative
+  death_m: 5  # misses after which a confirmed track stops being output (becomes lost)
+  reid_window: 30  # frames a lost track is kept for re-identification by predicted position
+  birth_suppress: 0.5  # no birth from a detection closer than this (cost units) to a confirmed track
+  emit_tentative: true  # once confirmed, also output the frames a track spent tentative (offline)
+  fill_gaps: true  # output missed frames (interpolated) once re-associated; else coast online
+  size_smoothing: 0.7  # EMA weight of a new detection's polar box size
+  min_size_px: 4.0  # floor of the person width / length, pixels
+  iou_threshold: 0.2  # minimum axis-aligned IoU for a kalman-xy association
+  kalman_q: 0.05  # process noise, fraction of the box size per frame
+  kalman_r: 0.1  # measurement noise, fraction of the box size
+
+evaluate:  # Scoring detections and tracks against ground truth (AP, MR-FPPI, CLEAR, IDF1, HOTA).
+  match: auto  # box similarity: auto = the ground truth's own kind (polar for omnitrack, rotated for CEPDOF, aabb for MOT)
+  iou_threshold: 0.5  # IoU (or centre similarity) a match needs: AP50's threshold, the operating P/R/F1, MR-FPPI, CLEAR and IDF1
+  ap_thresholds: [0.5, 0.55, 0.6, 0.65, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95]  # IoU thresholds averaged into AP[.5:.95] (COCO)
+  min_visibility: 0.3  # ground truth less visible than this is "ignore": matches to it are neither TP nor FP, missing it is no FN
+  operating_threshold: 0.5  # detection probability at or above which a detection counts for precision / recall / F1 and people counts
+  rank_by: score  # detection column that ranks detections for AP and MR-FPPI ("score" = SVM margin, "prob" = Platt probability)
+  centre_distance_px: 50.0  # d0 of the centre similarity max(0, 1 - d/d0) in pixels, for match = centre (similarity 0.5 at d0/2)
+  fppi_min: 0.01  # lowest false positives per frame sampled by the log-average miss rate (Dollár: 1e-2)
+  fppi_max: 1.0  # highest false positives per frame sampled by the log-average miss rate (Dollár: 1e0)
+  fppi_points: 9  # number of log-spaced FPPI samples averaged (geometric mean) into the log-average miss rate (Dollár: 9)
+  plots: true  # write PR / MR-FPPI / per-sequence PNG plots into eval/

@@ -1,0 +1,107 @@
+"""Config section ``track``: the multi-person tracker (polar particle filter, or the kalman-xy baseline).
+
+Sizes are relative to the person's own polar box (tangential width ``W = 2·r·sin(dtheta/2)`` and radial length
+``L = r_out − r_in`` in pixels), so one set of defaults serves every rig and resolution.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import ConfigError
+
+SECTION = "track"
+
+TRACKERS = ("polar-pf", "kalman-xy")
+ADAPT_PARTICLES = ("neff", "kld", "off")
+
+
+@dataclass(frozen=True)
+class TrackConfig:
+    tracker: str = "polar-pf"            # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)
+    seed: int = 0                        # seed of the numpy Generator driving every particle draw
+    min_prob: float = 0.3                # detections with Platt prob below this are ignored
+    # --- particle filter ------------------------------------------------------------------------------------------
+    n_particles: int = 200               # particles per person at birth and when tracking is easy
+    n_min: int = 100                     # lower bound of the adaptive particle count
+    n_max: int = 1000                    # upper bound of the adaptive particle count
+    adapt_particles: str = "neff"        # "neff" (double on trouble, halve back), "kld" (KLD-sampling) or "off"
+    kld_epsilon: float = 0.05            # KLD-sampling error bound ε
+    kld_z: float = 2.326                 # KLD-sampling upper quantile z_{1−δ} (δ = 0.01)
+    kld_bin: float = 0.2                 # KLD histogram bin, fraction of the person size
+    sigma_phi_deg: float = 0.5           # azimuth process noise per frame, degrees (floor of the angular noise)
+    sigma_tan: float = 0.06              # tangential position noise per frame, fraction of the person width W
+    sigma_rad: float = 0.06              # radial position noise per frame, fraction of the person length L
+    sigma_elev_deg: float = 0.2          # elevation process noise per frame, degrees (camera mode only, floor)
+    sigma_vel: float = 0.02              # angular/radial velocity noise per frame², fraction of the person size
+    sigma_scale: float = 0.02            # log-scale random-walk noise per frame
+    velocity_damping: float = 0.9        # ω ← damping·ω each frame (1 = pure constant velocity)
+    mix_cv: float = 0.7                  # proposal mixture: constant angular velocity share
+    mix_rw: float = 0.2                  # proposal mixture: random walk with larger noise share
+    mix_stop: float = 0.1                # proposal mixture: stop / reverse share (ω → 0 or −ω)
+    rw_factor: float = 3.0               # noise multiplier of the random-walk mode
+    noise_inflate: float = 2.0           # process-noise factor applied per frame when the likelihood drops
+    noise_cap: float = 8.0               # maximum process-noise inflation
+    lik_low: float = 0.05                # inflate when the best particle's likelihood is below this ...
+    neff_low: float = 0.0                # ... or N_eff / N falls below this (0 = off; 0.2 hurt on WEPDTOF)
+    resample_neff: float = 0.5           # systematic resampling when N_eff / N < this
+    init_spread: float = 0.15            # particle spread at birth, fraction of the person size
+    obs_sigma: float = 0.1               # detection likelihood std, fraction of the person size
+    obs_size_sigma: float = 0.2          # detection likelihood std of log scale
+    obs_floor: float = 1e-3              # likelihood floor (clutter / outlier term)
+    kappa: float = 3.0                   # sharpening exponent of the appearance posterior, p^κ
+    # --- association and lifecycle (both trackers) ----------------------------------------------------------------
+    gate: float = 0.8                    # association gate: normalised distance in person sizes
+    gate_growth: float = 0.1             # gate widening per missed frame (lost tracks), person sizes
+    gate_max: float = 3.0                # widest gate
+    miss_penalty: float = 0.05           # cost added per missed frame, so fresh tracks win ties
+    birth_k: int = 3                     # consistent detections before a tentative track is confirmed
+    birth_misses: int = 1                # misses tolerated while tentative
+    death_m: int = 5                     # misses after which a confirmed track stops being output (becomes lost)
+    reid_window: int = 30                # frames a lost track is kept for re-identification by predicted position
+    birth_suppress: float = 0.5          # no birth from a detection closer than this (cost units) to a confirmed track
+    emit_tentative: bool = True          # once confirmed, also output the frames a track spent tentative (offline)
+    fill_gaps: bool = True               # output missed frames (interpolated) once re-associated; else coast online
+    size_smoothing: float = 0.7          # EMA weight of a new detection's polar box size
+    min_size_px: float = 4.0             # floor of the person width / length, pixels
+    # --- kalman-xy baseline ---------------------------------------------------------------------------------------
+    iou_threshold: float = 0.2           # minimum axis-aligned IoU for a kalman-xy association
+    kalman_q: float = 0.05               # process noise, fraction of the box size per frame
+    kalman_r: float = 0.1                # measurement noise, fraction of the box size
+
+    def __post_init__(self):
+        def bad(key, value, allowed):
+            raise ConfigError(f"track.{key} = {value!r} is not allowed; use {allowed}")
+
+        if self.tracker not in TRACKERS:
+            bad("tracker", self.tracker, " | ".join(TRACKERS))
+        if self.adapt_particles not in ADAPT_PARTICLES:
+            bad("adapt_particles", self.adapt_particles, " | ".join(ADAPT_PARTICLES))
+        if not (1 <= self.n_min <= self.n_particles <= self.n_max):
+            bad("n_particles", (self.n_min, self.n_particles, self.n_max),
+                "1 <= n_min <= n_particles <= n_max")
+        for k in ("sigma_phi_deg", "sigma_tan", "sigma_rad", "sigma_elev_deg", "sigma_vel", "sigma_scale",
+                  "obs_floor", "kappa", "birth_suppress", "gate_growth", "miss_penalty", "kalman_q"):
+            if getattr(self, k) < 0:
+                bad(k, getattr(self, k), "a value >= 0")
+        for k in ("obs_sigma", "obs_size_sigma", "gate", "gate_max", "init_spread", "kld_epsilon", "kld_bin",
+                  "min_size_px", "kalman_r", "rw_factor", "kld_z"):
+            if not getattr(self, k) > 0:
+                bad(k, getattr(self, k), "a value > 0")
+        for k in ("min_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
+                  "iou_threshold", "mix_cv", "mix_rw", "mix_stop"):
+            if not 0 <= getattr(self, k) <= 1:
+                bad(k, getattr(self, k), "a value in [0, 1]")
+        if abs(self.mix_cv + self.mix_rw + self.mix_stop - 1.0) > 1e-6:
+            bad("mix_cv", (self.mix_cv, self.mix_rw, self.mix_stop), "mix_cv + mix_rw + mix_stop = 1")
+        if self.noise_inflate < 1 or self.noise_cap < 1:
+            bad("noise_inflate", (self.noise_inflate, self.noise_cap), "noise_inflate >= 1 and noise_cap >= 1")
+        for k in ("birth_k", "death_m"):
+            if getattr(self, k) < 1:
+                bad(k, getattr(self, k), "an integer >= 1")
+        for k in ("birth_misses", "reid_window"):
+            if getattr(self, k) < 0:
+                bad(k, getattr(self, k), "an integer >= 0")
+
+
+Section = TrackConfig

@@ -1,0 +1,354 @@
+"""Multi-person track management shared by both trackers, and the polar particle-filter tracker.
+
+Per frame: predict every track; associate the frame's detections to tracks with the Hungarian method
+(``scipy.optimize.linear_sum_assignment``) on a gated cost; update the matched tracks; age the others; start
+tentative tracks from the unmatched detections.
+
+Lifecycle: *tentative* → *confirmed* after ``birth_k`` matched detections (at most ``birth_misses`` misses in
+between, else dropped); a confirmed track missing ``death_m`` frames in a row becomes *lost* (not output) and is kept
+``reid_window`` more frames, during which it can be re-associated by its predicted position and keeps its id.
+
+Output (offline, a batch stage sees the whole sequence): with ``emit_tentative`` a confirmed track also reports the
+frames it spent tentative; with ``fill_gaps`` its missed frames are reported once it is re-associated, interpolated
+in polar coordinates between the boxes on both sides (without it, predictions are output while misses < death_m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import angle_diff, from_polar, wrap_angle
+from ..io.tables import TRACK_DTYPE
+from .likelihood import DetectionLikelihood, combine, person_size, polar_offsets
+from .motion import radial_map
+from .particle_filter import ParticleFilter
+
+TENTATIVE, CONFIRMED, LOST, REACQUIRING = "tentative", "confirmed", "lost", "reacquiring"
+_BIG = 1e6
+
+
+@dataclass
+class Track:
+    key: int                      # internal, in creation order
+    model: object                 # the per-track filter
+    dtheta: float                 # smoothed polar box angular width
+    length: float                 # smoothed radial length r_out − r_in
+    score: float                  # smoothed detection probability
+    status: str = TENTATIVE
+    track_id: int | None = None   # public id, given at confirmation (1, 2, …)
+    hits: int = 1
+    misses: int = 0
+    last_frame: int = -1          # last frame with a matched detection
+    last_box: tuple = ()          # output box at last_frame
+    rows: list = field(default_factory=list)   # rows produced while tentative / reacquiring (emitted at confirmation)
+    reacq_hits: int = 0           # matches since a lost track was re-associated
+
+
+class _Manager:
+    """Association and lifecycle; subclasses give the per-track model and the cost."""
+
+    def __init__(self, cfg, centre):
+        self.cfg = cfg
+        self.centre = (float(centre[0]), float(centre[1]))
+        self.tracks: list[Track] = []
+        self._next_key = 0
+        self._next_id = 1
+        self._rows: list[tuple] = []
+
+    # --- subclass hooks -----------------------------------------------------------------------------------------
+    def new_model(self, box, prob, frame):
+        raise NotImplementedError
+
+    def cost(self, tracks, boxes) -> np.ndarray:
+        """(T, M) association cost, ``np.inf`` where gated out."""
+        raise NotImplementedError
+
+    def estimate_box(self, track) -> tuple:
+        raise NotImplementedError
+
+    # --- per frame ----------------------------------------------------------------------------------------------
+    def step(self, frame: int, boxes, probs) -> None:
+        from scipy.optimize import linear_sum_assignment
+
+        cfg = self.cfg
+        boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
+        probs = np.asarray(probs, dtype=float).reshape(-1)
+        keep = probs >= cfg.min_prob
+        boxes, probs = boxes[keep], probs[keep]
+        for t in self.tracks:
+            t.model.predict(frame)
+        matched_t, matched_d = [], []
+        if self.tracks and len(boxes):
+            c = self.cost(self.tracks, boxes)
+            pen = np.array([cfg.miss_penalty * min(t.misses, 20) + (0.01 if t.status == TENTATIVE else 0.0)
+                            for t in self.tracks])
+            c = c + pen[:, None]
+            finite = np.isfinite(c)
+            if finite.any():
+                ri, ci = linear_sum_assignment(np.where(finite, c, _BIG))
+                ok = finite[ri, ci]
+                matched_t, matched_d = list(ri[ok]), list(ci[ok])
+        used = np.zeros(len(boxes), bool)
+        used[matched_d] = True
+        mt = set(matched_t)
+        for ti, di in zip(matched_t, matched_d):
+            self._matched(self.tracks[ti], frame, boxes[di], probs[di])
+        survivors = []
+        for i, t in enumerate(self.tracks):
+            if i not in mt:
+                t.model.miss(frame)
+                t.misses += 1
+                if t.status == TENTATIVE and t.misses > cfg.birth_misses:
+                    continue
+                if t.status == REACQUIRING:  # the re-identification did not hold: back to lost, drop its rows
+                    t.status, t.rows, t.reacq_hits = LOST, [], 0
+                    t.misses = frame - t.last_frame
+                if t.status == CONFIRMED and t.misses >= cfg.death_m:
+                    t.status = LOST
+                if t.status == LOST and frame - t.last_frame >= cfg.death_m + cfg.reid_window:
+                    continue
+                if t.status == CONFIRMED and not cfg.fill_gaps:
+                    self._emit(t, frame, self.estimate_box(t))
+            survivors.append(t)
+        self.tracks = survivors
+        # births from unmatched detections (not on top of a confirmed track: duplicates)
+        free = np.flatnonzero(~used)
+        if len(free):
+            conf = [t for t in self.tracks if t.status == CONFIRMED]
+            if conf:
+                cc = self.cost(conf, boxes[free])
+                dup = np.any(np.isfinite(cc) & (cc < cfg.birth_suppress), axis=0)
+                free = free[~dup]
+            for j in free:
+                self._birth(frame, boxes[j], probs[j])
+
+    def _birth(self, frame, box, prob):
+        cfg = self.cfg
+        t = Track(key=self._next_key, model=self.new_model(box, prob, frame), dtheta=float(box[1]),
+                  length=float(box[3] - box[2]), score=float(prob), last_frame=frame)
+        self._next_key += 1
+        t.last_box = self.estimate_box(t)
+        t.rows.append((frame, t.last_box, t.score))
+        if cfg.birth_k <= 1:
+            self._confirm(t)
+        self.tracks.append(t)
+
+    def _matched(self, t: Track, frame, box, prob):
+        cfg = self.cfg
+        a = cfg.size_smoothing
+        t.dtheta = (1 - a) * t.dtheta + a * float(box[1])
+        t.length = (1 - a) * t.length + a * float(box[3] - box[2])
+        t.score = (1 - a) * t.score + a * float(prob)
+        t.model.update(frame, box, prob, after_miss=t.misses > 0)
+        gap = frame - t.last_frame
+        t.hits += 1
+        t.misses = 0
+        new_box = self.estimate_box(t)
+        if t.status == TENTATIVE:
+            t.rows.append((frame, new_box, t.score))
+            if t.hits >= cfg.birth_k:
+                self._confirm(t)
+        elif t.status in (LOST, REACQUIRING):
+            # a lost track's re-identification must pass the birth test (birth_k matches in a row) before its
+            # rows are output, so a stray false positive inside the gate cannot revive it
+            t.status = REACQUIRING
+            t.reacq_hits += 1
+            t.rows.append((frame, new_box, t.score))
+            if t.reacq_hits >= cfg.birth_k:
+                self._flush_reacquired(t)
+            return
+        else:
+            t.status = CONFIRMED
+            if cfg.fill_gaps and gap > 1:
+                for k in range(1, gap):
+                    self._emit(t, t.last_frame + k, _interp_box(t.last_box, new_box, k / gap))
+            self._emit(t, frame, new_box)
+        t.last_frame = frame
+        t.last_box = new_box
+
+    def _flush_reacquired(self, t: Track):
+        prev = (t.last_frame, t.last_box)
+        for fr, bx, sc in t.rows:
+            g = fr - prev[0]
+            if self.cfg.fill_gaps and g > 1:
+                for k in range(1, g):
+                    self._emit(t, prev[0] + k, _interp_box(prev[1], bx, k / g), sc)
+            self._emit(t, fr, bx, sc)
+            prev = (fr, bx)
+        t.last_frame, t.last_box = prev
+        t.rows, t.reacq_hits, t.status = [], 0, CONFIRMED
+
+    def _confirm(self, t: Track):
+        t.status = CONFIRMED
+        t.track_id = self._next_id
+        self._next_id += 1
+        rows = t.rows if self.cfg.emit_tentative else t.rows[-1:]
+        if self.cfg.fill_gaps and self.cfg.emit_tentative:
+            prev = None
+            for fr, bx, sc in rows:
+                if prev is not None and fr - prev[0] > 1:
+                    g = fr - prev[0]
+                    for k in range(1, g):
+                        self._emit(t, prev[0] + k, _interp_box(prev[1], bx, k / g), sc)
+                self._emit(t, fr, bx, sc)
+                prev = (fr, bx)
+        else:
+            for fr, bx, sc in rows:
+                self._emit(t, fr, bx, sc)
+        t.rows = []
+
+    def _emit(self, t: Track, frame, box, score=None):
+        self._rows.append((int(frame), int(t.track_id), *map(float, box), float(t.score if score is None else score)))
+
+    # --- whole sequence -----------------------------------------------------------------------------------------
+    def run(self, detections: np.ndarray, frames=None) -> np.ndarray:
+        """Track a whole detections table; returns a tracks table (TRACK_DTYPE) sorted by frame then id.
+
+        ``frames`` is the iterable of frame indices to step through (default: first to last detected frame), so
+        frames without detections still age the tracks.
+        """
+        det = np.asarray(detections)
+        order = np.argsort(det["frame"], kind="stable")
+        det = det[order]
+        if frames is None:
+            frames = range(int(det["frame"].min()), int(det["frame"].max()) + 1) if len(det) else range(0)
+        fr = det["frame"]
+        allbox = np.stack([det["theta"], det["dtheta"], det["r_in"], det["r_out"]], axis=1) if len(det) else \
+            np.zeros((0, 4))
+        for f in frames:
+            lo, hi = np.searchsorted(fr, f, "left"), np.searchsorted(fr, f, "right")
+            self.step(int(f), allbox[lo:hi], det["prob"][lo:hi])
+        return self.table()
+
+    def table(self) -> np.ndarray:
+        rows = sorted(self._rows, key=lambda r: (r[0], r[1]))
+        out = np.zeros(len(rows), dtype=TRACK_DTYPE)
+        if not rows:
+            return out
+        a = np.array(rows, dtype=float)
+        out["frame"] = a[:, 0].astype(np.int64)
+        out["track_id"] = a[:, 1].astype(np.int64)
+        out["theta"], out["dtheta"], out["r_in"], out["r_out"] = a[:, 2], a[:, 3], a[:, 4], a[:, 5]
+        xy = from_polar(a[:, 2], 0.5 * (a[:, 4] + a[:, 5]), self.centre)
+        out["x"], out["y"] = xy[:, 0], xy[:, 1]
+        out["score"] = a[:, 6]
+        return out
+
+
+def _interp_box(a, b, s: float) -> tuple:
+    th = wrap_angle(a[0] + s * angle_diff(b[0], a[0]))
+    return (float(th),) + tuple(float((1 - s) * x + s * y) for x, y in zip(a[1:], b[1:]))
+
+
+def _box_from(theta, r, dtheta, length):
+    half = 0.5 * length
+    rin = max(r - half, 0.0)
+    return (float(wrap_angle(theta)), float(dtheta), float(rin), float(rin + length if r - half < 0 else r + half))
+
+
+class _PolarModel:
+    def __init__(self, mgr: "PolarTracker", box, prob, frame):
+        self.mgr = mgr
+        cfg = mgr.cfg
+        w, length = person_size(box, cfg.min_size_px)
+        rm = 0.5 * (box[2] + box[3])
+        self.pf = ParticleFilter(float(box[0]), float(rm), float(w[0]), float(length[0]), cfg, mgr.rng, mgr.radial,
+                                 motion=mgr.motion)
+        self.dtheta = float(box[1])
+        self.est = None
+
+    def predict(self, frame):
+        self.pf.predict()
+        self.est = None
+
+    def estimate(self):
+        if self.est is None:
+            self.est = self.pf.estimate()
+        return self.est
+
+    def update(self, frame, box, prob, after_miss=False):
+        cfg = self.mgr.cfg
+        w, length = person_size(box, cfg.min_size_px)
+        a = cfg.size_smoothing
+        self.pf.width = (1 - a) * self.pf.width + a * float(w[0])
+        self.pf.length = (1 - a) * self.pf.length + a * float(length[0])
+        self.dtheta = float(box[1])
+        det = DetectionLikelihood(box[None], [prob], cfg.obs_sigma, cfg.obs_size_sigma, cfg.obs_floor,
+                                  cfg.min_size_px)
+        app = self.mgr.appearance
+        lik = combine(frame, self.pf.windows(), det, app, cfg.kappa)
+        self.pf.update(lik, peak=det.peak)
+        if after_miss and self.pf.last_max_lik < cfg.lik_low:
+            # the cloud does not cover the associated detection after misses: re-seed it there,
+            # keeping the velocity estimate
+            self.pf.reseed(float(box[0]), 0.5 * float(box[2] + box[3]))
+        self.est = None
+
+    def miss(self, frame):
+        app = self.mgr.appearance
+        if app is not None:
+            self.pf.update(combine(frame, self.pf.windows(), None, app, self.mgr.cfg.kappa))
+        else:
+            self.pf.update(None)
+        self.est = None
+
+
+class PolarTracker(_Manager):
+    """The rotational-kinematics particle-filter tracker (``tracker: polar-pf``).
+
+    ``centre`` is the camera centre (cx, cy); ``camera`` (optional) a parametric camera with ``ray_angle`` /
+    ``radius_of_angle`` (then the state's radial coordinate is the elevation angle); ``appearance`` (optional) an
+    :class:`~omnitrack.track.likelihood.AppearanceLikelihood`; ``rng`` defaults to ``default_rng(cfg.seed)``.
+    """
+
+    def __init__(self, cfg, centre, camera=None, appearance=None, rng: np.random.Generator | None = None):
+        super().__init__(cfg, centre)
+        from .motion import RotationalMotion
+
+        self.radial = radial_map(camera)
+        self.motion = RotationalMotion(cfg, self.radial)
+        self.appearance = appearance
+        self.rng = rng if rng is not None else np.random.default_rng(cfg.seed)
+
+    def new_model(self, box, prob, frame):
+        return _PolarModel(self, box, prob, frame)
+
+    def estimate_box(self, t: Track) -> tuple:
+        e = t.model.estimate()
+        return _box_from(e["theta"], e["r"], t.dtheta, t.length)
+
+    def cost(self, tracks, boxes) -> np.ndarray:
+        cfg = self.cfg
+        est = [t.model.estimate() for t in tracks]
+        th = np.array([e["theta"] for e in est])
+        r = np.array([e["r"] for e in est])
+        tw = np.array([t.model.pf.width for t in tracks])
+        tl = np.array([t.model.pf.length for t in tracks])
+        dw, dl = person_size(boxes, cfg.min_size_px)
+        rm = 0.5 * (boxes[:, 2] + boxes[:, 3])
+        tt, dd = polar_offsets(th[:, None], r[:, None], boxes[None, :, 0], rm[None])
+        wn = 0.5 * (tw[:, None] + dw[None])
+        ln = 0.5 * (tl[:, None] + dl[None])
+        d = np.hypot(tt / wn, dd / ln)
+        gate = np.minimum(cfg.gate + cfg.gate_growth * np.array([t.misses for t in tracks], float), cfg.gate_max)
+        return np.where(d <= gate[:, None], d, np.inf)
+
+
+def make_tracker(cfg, centre, camera=None, appearance=None, rng=None):
+    """The tracker named by ``cfg.tracker``."""
+    if cfg.tracker == "kalman-xy":
+        from .kalman_xy import KalmanXYTracker
+
+        return KalmanXYTracker(cfg, centre)
+    return PolarTracker(cfg, centre, camera=camera, appearance=appearance, rng=rng)
+
+
+def track_sequence(detections: np.ndarray, cfg, centre, camera=None, appearance=None, frames=None,
+                   rng: np.random.Generator | None = None) -> np.ndarray:
+    """Detections table → tracks table with the tracker ``cfg.tracker`` (a pure function of its inputs)."""
+    return make_tracker(cfg, centre, camera, appearance, rng).run(detections, frames)
+
+
+__all__ = ["PolarTracker", "Track", "make_tracker", "track_sequence", "TENTATIVE", "CONFIRMED", "LOST"]
