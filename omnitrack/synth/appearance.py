@@ -1,0 +1,107 @@
+"""Per-sequence look (modality, lighting, sensor) and the image finish: from kernel radiance to 8-bit frames.
+
+Visible: white balance, exposure, gamma, vignetting, contrast, noise (shot-like + read), optional blur.
+Thermal: temperature radiance → 8-bit through a fixed per-sequence window (AGC-like, chosen from the scene's
+temperature range), so **polarity** is physical: a "switched" sequence has a background warmer than the people
+(hot day), which renders people darker. Noise includes column fixed-pattern noise, blur is stronger (thermal optics).
+Both: the blind centre disc shows the camera's dark reflection and the area outside the mirror rim is near black,
+as real catadioptric rigs show them (a fisheye has no blind disc, only the dark outside of the lens circle).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Look:
+    modality: str  # visible | thermal
+    polarity: str  # white-hot | switched (thermal: background warmer than people); visible: n/a
+    t_bg: float  # background temperature (°C)
+    t_window: tuple  # temperatures mapped to 0 and 255
+    ambient: float
+    k_view: float
+    falloff: float
+    blob: float  # contact shadow strength
+    white_balance: tuple
+    exposure: float
+    gamma: float
+    contrast: float
+    noise: float  # std of additive noise, fraction of full scale
+    fpn: float  # column fixed-pattern noise (thermal)
+    blur: float  # gaussian sigma in pixels (0 = none)
+    vignetting: float  # fractional darkening at the rim
+    rim_level: float  # brightness outside the rim (0..1)
+    disc_level: float  # brightness of the blind centre disc
+
+
+def random_look(rng: np.random.Generator, modality: str, switched: bool, cfg) -> Look:
+    """Draw a sequence look; ranges come from the SynthConfig ``cfg``."""
+    noise = float(rng.uniform(*cfg.noise))
+    blur = float(rng.uniform(*cfg.blur)) if rng.random() < cfg.blur_probability else 0.0
+    contrast = float(rng.uniform(*cfg.contrast))
+    vign = float(rng.uniform(*cfg.vignetting))
+    if modality == "thermal":
+        if switched:
+            t_bg = float(rng.uniform(37.0, 42.0))
+            window = (float(rng.uniform(24.0, 29.0)), float(t_bg + rng.uniform(2.0, 6.0)))
+        else:
+            t_bg = float(rng.uniform(15.0, 24.0))
+            window = (float(t_bg - rng.uniform(2.0, 6.0)), float(rng.uniform(34.0, 40.0)))
+        return Look("thermal", "switched" if switched else "white-hot", t_bg, window, 0.85, 0.15, 1.0, 0.0,
+                    (1.0, 1.0, 1.0), 1.0, 1.0, contrast, noise * 1.3, float(rng.uniform(0.0, 0.008)),
+                    max(blur, float(rng.uniform(0.4, 1.2))), vign * 0.5, float(rng.uniform(0.0, 0.06)),
+                    float(rng.uniform(0.05, 0.25)))
+    wb = tuple(float(v) for v in rng.uniform(0.85, 1.15, 3))
+    return Look("visible", "n/a", 20.0, (0.0, 1.0), float(rng.uniform(0.2, 0.5)), float(rng.uniform(0.05, 0.25)),
+                float(rng.uniform(2.0, 4.0)), float(rng.uniform(0.2, 0.55)), wb, float(rng.uniform(0.75, 1.3)),
+                float(rng.uniform(1.8, 2.4)), contrast, noise, 0.0, blur, vign, float(rng.uniform(0.0, 0.05)),
+                float(rng.uniform(0.02, 0.2)))
+
+
+def shade_params(look: Look) -> np.ndarray:
+    return np.array([look.ambient, look.k_view, look.falloff, look.blob])
+
+
+_CACHE: dict = {}
+
+
+def _rmap(camera, shape):
+    key = (tuple(camera.centre), shape)
+    if key not in _CACHE:
+        h, w = shape
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        _CACHE.clear()
+        _CACHE[key] = np.hypot(xx - np.float32(camera.centre[0]), yy - np.float32(camera.centre[1]))
+    return _CACHE[key]
+
+
+def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.random.Generator) -> np.ndarray:
+    """Kernel radiance (H, W, 3) float → uint8 BGR frame (thermal: three equal channels)."""
+    from ..kernels.render import quantize, tone_map
+
+    h, w = valid.shape
+    rr = _rmap(camera, (h, w))
+    thermal = look.modality == "thermal"
+    lut = np.linspace(0.0, 1.0, 4097) ** (1.0 / look.gamma)
+    lo, hi = look.t_window
+    val = np.empty((h, w, 3), np.float32)
+    tone_map(img, valid, rr, thermal, float(lo), float(hi), float(look.contrast),
+             np.asarray(look.white_balance, np.float64), float(look.exposure), lut, float(look.vignetting),
+             float(camera.annulus[0]), float(camera.annulus[1]), float(look.disc_level), float(look.rim_level), val)
+    if look.blur > 0:
+        import cv2
+
+        val = cv2.GaussianBlur(val, (0, 0), look.blur)
+    seed = int(rng.integers(0, 2 ** 62))
+    if thermal:
+        col = rng.standard_normal(w) * look.fpn
+        chroma = 0.0
+    else:
+        col = np.zeros(w)
+        chroma = look.noise * 0.5
+    out = np.empty((h, w, 3), np.uint8)
+    quantize(val, seed, float(look.noise), col, float(chroma), out)
+    return out

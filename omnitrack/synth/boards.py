@@ -1,0 +1,140 @@
+"""Checkerboard calibration sets rendered through a camera, with the exact corners and poses.
+
+Each view puts a planar board (``pattern`` inner corners, ``square`` metres, white margin) somewhere in the camera's
+field of view facing the camera within ±40°; about a quarter of the views sit near the mirror rim so that part of
+the board falls outside the image. Rendering is 2×2 supersampled so edges are anti-aliased (detectable by
+``cv2.findChessboardCornersSB``).
+
+Written beside the images: ``camera.yaml`` (the true intrinsics), ``boards.json`` (format ``omnitrack-boards``:
+pattern, square and per-view extrinsics board → camera frame: ``rvec``, ``tvec``, ``R``) and ``corners.json``
+(format ``omnitrack-corners``: per view the true pixel of every corner inside the annulus and not occluded, with
+its board coordinates; ``complete`` says whether all corners are there).
+Board frame: origin at the first inner corner, x along the pattern's columns, y along its rows, z = 0 on the board.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..kernels import render as K
+from ..workspace import header, write_json
+from . import appearance, scene as S
+from .render import RayTable, camera_origin, camera_rotation, render_tables, world_to_camera
+
+
+def board_corners(pattern, square) -> np.ndarray:
+    cols, rows = pattern
+    jj, ii = np.mgrid[0:rows, 0:cols]
+    return np.stack([ii.ravel() * square, jj.ravel() * square, np.zeros(cols * rows)], axis=1)
+
+
+def _rodrigues(R: np.ndarray) -> np.ndarray:
+    c = max(-1.0, min(1.0, (np.trace(R) - 1) / 2))
+    a = math.acos(c)
+    if a < 1e-9:
+        return np.zeros(3)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if math.pi - a < 1e-6:
+        # axis from the symmetric part
+        w, V = np.linalg.eigh((R + np.eye(3)) / 2)
+        ax = V[:, np.argmax(w)]
+        return ax * a
+    return v / (2 * math.sin(a)) * a
+
+
+def random_board_pose(rng, camera, pattern, square, near_rim: bool):
+    """World-frame board pose: (centre, axes rows ex, ey, n), with n facing the camera."""
+    a_min = float(np.asarray(camera.ray_angle(np.array([max(camera.annulus[0], 1.0)]))).ravel()[0])
+    a_max = float(np.asarray(camera.ray_angle(np.array([camera.annulus[1]]))).ravel()[0])
+    lo = a_min + 0.25 * (a_max - a_min)
+    hi = a_max - 0.12 * (a_max - a_min)
+    ang = rng.uniform(a_max - 0.1 * (a_max - a_min), a_max) if near_rim else rng.uniform(lo, hi)
+    az = rng.uniform(0, 2 * math.pi)
+    d_cam = np.array([math.sin(ang) * math.cos(az), math.sin(ang) * math.sin(az), math.cos(ang)])
+    R = camera_rotation(camera.mount)
+    d = R @ d_cam
+    size = max(pattern) * square
+    dist = rng.uniform(1.1, 2.2) * size / 0.45 * 0.6
+    c = camera_origin(camera) + d * dist
+    n = -d  # faces the camera
+    # tilt the normal by up to 40°
+    tilt = rng.uniform(0, math.radians(40))
+    ref = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    u = np.cross(n, ref)
+    u /= np.linalg.norm(u)
+    v = np.cross(n, u)
+    phi = rng.uniform(0, 2 * math.pi)
+    t_axis = math.cos(phi) * u + math.sin(phi) * v
+    n = n * math.cos(tilt) + t_axis * math.sin(tilt)
+    n /= np.linalg.norm(n)
+    ex = np.cross(n, ref)
+    ex /= np.linalg.norm(ex)
+    ey = np.cross(n, ex)
+    rot = rng.uniform(0, 2 * math.pi)
+    ex, ey = math.cos(rot) * ex + math.sin(rot) * ey, -math.sin(rot) * ex + math.cos(rot) * ey
+    return c, np.stack([ex, ey, n])
+
+
+def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Path, cfg) -> dict:
+    """Render ``n_views`` board images into ``out_dir``; write camera.yaml, boards.json and corners.json."""
+    import cv2
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng([int(seed), 77])
+    table = RayTable.build(camera, supersample=2, tile=cfg.tile)
+    cols, rows = pattern
+    nxs, nys = cols + 1, rows + 1
+    margin = 0.6 * square
+    look = appearance.random_look(rng, "visible", False, cfg)
+    look = appearance.Look(**{**look.__dict__, "blur": min(look.blur, 0.6), "noise": min(look.noise, 0.012),
+                              "contrast": max(look.contrast, 0.8), "vignetting": min(look.vignetting, 0.2)})
+    room = S.random_room(rng, float(camera.height_m), camera.mount, 20.0)
+    lights = S.random_lights(rng, room)
+    room_arr, room_mat = S.pack_room(room, False)
+    shade = appearance.shade_params(look)
+    shade[3] = 0.0
+    obj_pts = board_corners(pattern, square)
+    views, cviews = [], []
+    R_wc = camera_rotation(camera.mount)
+    for v in range(n_views):
+        near_rim = v % 4 == 3
+        c, axes = random_board_pose(rng, camera, pattern, square, near_rim)
+        mat = S.Material((0.04, 0.04, 0.04), (0.93, 0.93, 0.93), K.TEX_BOARD, square, 0.0,
+                         extra=(float(nxs), float(nys)))
+        prim = S.box(c, (nxs * square / 2 + margin, nys * square / 2 + margin, 0.002), mat, axes=axes)
+        prims = S.pack([([prim], 0, -1)], False)
+        out = render_tables(table, prims, 0, room_arr, room_mat, lights, shade, np.zeros((0, 3)))
+        img = appearance.finish(out.img, table.valid[::2, ::2], look, camera, rng)
+        name = f"board_{v:03d}.png"
+        cv2.imwrite(str(out_dir / name), img)
+        # board frame: origin at the first inner corner
+        ex, ey, n = axes
+        origin_w = c + ex * (-nxs * square / 2 + square) + ey * (-nys * square / 2 + square)
+        corners_w = origin_w + obj_pts[:, :1] * ex + obj_pts[:, 1:2] * ey
+        pix = camera.project(world_to_camera(camera, corners_w))
+        ok = np.all(np.isfinite(pix), axis=1)
+        ok[ok] = camera.in_annulus(pix[ok])
+        ij = np.round(np.nan_to_num(pix)).astype(int)
+        w, h = camera.image_size
+        inside = ok & (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        ok = inside.copy()
+        ok[inside] = out.obj[ij[inside, 1], ij[inside, 0]] == 0
+        # extrinsics board → camera: X_c = R_bc X_b + t
+        R_bw = np.stack([ex, ey, n], axis=1)  # columns = board axes in world
+        R_bc = R_wc.T @ R_bw
+        t_bc = R_wc.T @ (origin_w - camera_origin(camera))
+        views.append({"image": name, "rvec": _rodrigues(R_bc).tolist(), "tvec": t_bc.tolist(),
+                      "R": R_bc.tolist(), "complete": bool(ok.all()), "n_corners": int(ok.sum())})
+        cviews.append({"image": name, "image_points": pix[ok].tolist(), "object_points": obj_pts[ok].tolist(),
+                       "complete": bool(ok.all())})
+    camera.save(out_dir / "camera.yaml")
+    write_json(out_dir / "boards.json", {**header("omnitrack-boards"), "pattern": [cols, rows],
+                                         "square": square, "frame": "board origin at the first inner corner; "
+                                         "X_cam = R X_board + tvec (metres)", "views": views})
+    write_json(out_dir / "corners.json", {**header("omnitrack-corners"), "image_size": list(camera.image_size),
+                                          "pattern": [cols, rows], "square": square, "views": cviews})
+    return {"views": n_views, "complete": int(sum(v["complete"] for v in views))}
