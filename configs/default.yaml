@@ -38,6 +38,12 @@ calibrate:  # Camera calibration from checkerboards, or mirror-rim detection for
   robust_loss: soft_l1  # scipy least_squares loss for the refinement: linear | soft_l1 | huber | cauchy
   mount: ceiling  # ceiling (camera looks down) | floor (camera looks up); recorded in camera.yaml
   height_m: 3.0  # height of the effective viewpoint above the floor, metres (person-size model)
+  fit_skew: false  # also estimate the Mei skew s (OpenCV omnidir estimates it; most sensors have s = 0)
+  robust_scale_px: 1.0  # residual scale (px) of the robust loss in the first refinement pass
+  outlier_sigmas: 5.0  # corners beyond this many robust sigmas are dropped before the final pass ...
+  outlier_min_px: 2.0  # ... but never those with a residual below this many pixels
+  degrees: [3, 4, 5]  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
+  cv_folds: 3  # folds (over views) of the Scaramuzza degree selection
 
 extract_features:  # Positive and negative training windows and the descriptor computed on them.
   descriptor: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (the panorama + OpenCV HOG baseline)

@@ -21,6 +21,12 @@ class CalibrateConfig:
     robust_loss: str = "soft_l1"  # scipy least_squares loss for the refinement: linear | soft_l1 | huber | cauchy
     mount: str = "ceiling"  # ceiling (camera looks down) | floor (camera looks up); recorded in camera.yaml
     height_m: float = 3.0  # height of the effective viewpoint above the floor, metres (person-size model)
+    fit_skew: bool = False  # also estimate the Mei skew s (OpenCV omnidir estimates it; most sensors have s = 0)
+    robust_scale_px: float = 1.0  # residual scale (px) of the robust loss in the first refinement pass
+    outlier_sigmas: float = 5.0  # corners beyond this many robust sigmas are dropped before the final pass ...
+    outlier_min_px: float = 2.0  # ... but never those with a residual below this many pixels
+    degrees: tuple[int, ...] = (3, 4, 5)  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
+    cv_folds: int = 3  # folds (over views) of the Scaramuzza degree selection
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -30,6 +36,13 @@ class CalibrateConfig:
                               "linear, soft_l1, huber, cauchy")
         if self.mount not in ("ceiling", "floor"):
             raise ConfigError(f"config key 'calibrate.mount': {self.mount!r} is not one of ceiling, floor")
+        if not self.degrees or any(d < 2 or d > 8 for d in self.degrees):
+            raise ConfigError(f"config key 'calibrate.degrees': {list(self.degrees)} must be degrees in 2..8")
+        if self.cv_folds < 2:
+            raise ConfigError(f"config key 'calibrate.cv_folds': {self.cv_folds} must be >= 2")
+        if self.robust_scale_px <= 0 or self.outlier_sigmas <= 0 or self.outlier_min_px < 0:
+            raise ConfigError("config keys 'calibrate.robust_scale_px' / 'outlier_sigmas' must be > 0 and "
+                              "'outlier_min_px' >= 0")
         if self.height_m <= 0:
             raise ConfigError(f"config key 'calibrate.height_m': {self.height_m} must be > 0 metres")
 

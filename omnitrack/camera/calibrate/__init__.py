@@ -1,0 +1,141 @@
+"""Camera calibration: Mei and Scaramuzza models from planar checkerboards, and mirror-rim detection.
+
+- :mod:`.corners` — board detection on distorted images, the ``omnitrack-corners`` file and converters;
+- :mod:`.bundle` — the shared bundle adjustment (grouped-difference Jacobian, robust pass, held-out errors);
+- :mod:`.mei_fit` — Mei: ξ = 1 / γ-grid initialisation, full refinement;
+- :mod:`.scaramuzza_fit` — OCamCalib linear init + centre search, Urban-style bundle adjustment, degree by validation;
+- :mod:`.rim` — mirror boundary and blind centre disc from ordinary frames → ``annulus`` camera;
+- :mod:`.report` — report.json, overlays and the per-view error plot.
+
+Entry point for board calibration: :func:`calibrate_corners`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ...errors import InputDataError, UsageError
+from .bundle import Data, Solution
+from .corners import CornerSet, View
+
+MIN_VIEWS = 3
+
+
+@dataclass
+class FitResult:
+    """One fitted model: the camera, the bundle solution, the data it was fitted on, optional held-out errors."""
+
+    model: str
+    camera: Any
+    solution: Solution
+    data: Data
+    views: list[View]
+    param_names: list[str]
+    param_values: np.ndarray
+    param_std: np.ndarray
+    heldout_rms: float | None = None
+    heldout_per_view: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def rms(self) -> float:
+        return self.solution.rms
+
+    def per_view(self) -> list[dict]:
+        e = self.solution.err
+        out = []
+        for v, view in enumerate(self.views):
+            m = self.data.view == v
+            d = {"image": view.image, "n_points": int(m.sum()),
+                 "rms_px": float(np.sqrt(np.mean(e[m] ** 2))), "mean_px": float(np.mean(e[m])),
+                 "max_px": float(np.max(e[m])), "n_outliers": int((~self.solution.inliers[m]).sum())}
+            if self.heldout_per_view is not None:
+                d["heldout_rms_px"] = float(self.heldout_per_view[v])
+            out.append(d)
+        return out
+
+    def project_view(self, v: int) -> np.ndarray:
+        """Reprojected board points of view ``v`` with the model class itself (for overlays and cross-checks)."""
+        from .bundle import rodrigues
+
+        R = rodrigues(self.solution.poses[v, :3])[0]
+        P = self.views[v].object_points @ R.T + self.solution.poses[v, 3:]
+        return self.camera.project(P)
+
+
+def _limit_threads():
+    """BLAS threads fight over the few cores for these small dense problems (10× slower on a loaded machine)."""
+    try:
+        from threadpoolctl import threadpool_limits
+
+        return threadpool_limits(1)
+    except ImportError:  # pragma: no cover
+        import contextlib
+
+        return contextlib.nullcontext()
+
+
+def fit_mei(cs: CornerSet, loss: str = "soft_l1", fit_skew: bool = False, mount="ceiling", height_m=None,
+            heldout: bool = False) -> FitResult:
+    from . import bundle, mei_fit
+
+    data = Data.from_views(cs.views)
+    with _limit_threads():
+        sol = mei_fit.fit(data, cs.image_size, loss=loss, fit_skew=fit_skew)
+        ho = bundle.heldout(mei_fit.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
+            if heldout else (None, None)
+    cam = mei_fit.to_camera(sol, cs.image_size, mount=mount, height_m=height_m)
+    return FitResult("mei", cam, sol, data, list(cs.views), list(mei_fit.NAMES), sol.intr.copy(), sol.intr_std(),
+                     ho[0], ho[1], {"fit_skew": bool(fit_skew)})
+
+
+def fit_scaramuzza(cs: CornerSet, loss: str = "soft_l1", mount="ceiling", height_m=None,
+                   heldout: bool = False) -> FitResult:
+    from . import bundle, scaramuzza_fit
+
+    data = Data.from_views(cs.views)
+    with _limit_threads():
+        model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, loss=loss)
+        ho = bundle.heldout(model.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
+            if heldout else (None, None)
+    cam = scaramuzza_fit.to_camera(model, sol, cs.image_size, mount=mount, height_m=height_m)
+    names = ["cx", "cy", "c", "d", "e"] + [f"a{k}" for k in model.powers]
+    # report the polynomial in pixels: a_k = b_k S^(1-k), so std scales the same way
+    scale = np.ones(len(sol.intr))
+    for i, k in enumerate(model.powers):
+        scale[5 + i] = model.S ** (1 - k)
+    return FitResult("scaramuzza", cam, sol, data, list(cs.views), names, sol.intr * scale, sol.intr_std() * scale,
+                     ho[0], ho[1], {"degree": model.degree,
+                                    "degree_validation_rms_px": {str(k): v for k, v in cv.items()}})
+
+
+def calibrate_corners(cs: CornerSet, model: str = "auto", loss: str = "soft_l1", fit_skew: bool = False,
+                      mount: str = "ceiling", height_m=None) -> tuple[FitResult, dict[str, FitResult]]:
+    """Calibrate from detected corners → (the chosen fit, every fit made by name).
+
+    ``model = "auto"`` fits both models with leave-one-view-out errors and keeps the lower held-out RMS.
+    """
+    if len(cs.views) < MIN_VIEWS:
+        raise InputDataError(f"only {len(cs.views)} usable board view(s); calibration needs at least {MIN_VIEWS} — "
+                             f"add images where the whole board is visible")
+    for v in cs.views:
+        if len(v.image_points) < 6:
+            raise InputDataError(f"view {v.image} has {len(v.image_points)} corners; a view needs at least 6")
+    if model == "mei":
+        r = fit_mei(cs, loss, fit_skew, mount, height_m)
+        return r, {"mei": r}
+    if model == "scaramuzza":
+        r = fit_scaramuzza(cs, loss, mount, height_m)
+        return r, {"scaramuzza": r}
+    if model == "auto":
+        fits = {"mei": fit_mei(cs, loss, fit_skew, mount, height_m, heldout=True),
+                "scaramuzza": fit_scaramuzza(cs, loss, mount, height_m, heldout=True)}
+        best = min(fits.values(), key=lambda f: (f.heldout_rms if np.isfinite(f.heldout_rms) else np.inf))
+        return best, fits
+    raise UsageError(f"--model {model!r} is not a board model; use mei, scaramuzza or auto (annulus needs frames)")
+
+
+__all__ = ["CornerSet", "View", "FitResult", "calibrate_corners", "fit_mei", "fit_scaramuzza", "MIN_VIEWS"]

@@ -1,0 +1,347 @@
+"""Checkerboard corners: detection on strongly distorted images, and the ``omnitrack-corners`` file.
+
+File format (``calibration/corners.json``)::
+
+    {"format": "omnitrack-corners", "version": 1, "image_size": [w, h],
+     "views": [{"image": NAME, "image_points": [[u, v], ...], "object_points": [[X, Y, Z], ...]}, ...]}
+
+Pixels are 0-based, ``u`` = column, ``v`` = row (``omnitrack.geometry``). Object points are in the board's own
+frame (Z = 0 for a planar board) in the unit of the square size.
+
+Detection (:func:`detect_corners`) tries, in order, until one succeeds:
+
+1. ``cv2.findChessboardCornersSB`` (sector-based, sub-pixel by construction) on the grey image with
+   ``NORMALIZE_IMAGE | EXHAUSTIVE | ACCURACY``;
+2. the same on a contrast-normalised (CLAHE) image;
+3. the same on an image upscaled ×2 (small, heavily compressed squares near a mirror rim);
+4. ``cv2.findChessboardCorners`` (adaptive threshold, quad filter) followed by ``cornerSubPix`` with a window
+   sized from the local square spacing (a fixed 11×11 window straddles several squares near the rim of an omni
+   image and drags corners).
+
+Every accepted detection is refined by ``cornerSubPix`` with that adaptive window and checked for a sane grid
+(no duplicate corners, no fold); a failure records the reason.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from ...errors import ArtefactError, InputDataError
+from ...workspace import header, read_json, write_json
+
+FORMAT = "omnitrack-corners"
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
+
+
+@dataclass
+class View:
+    """One board view: its image name, (N, 2) image points (u = column, v = row) and (N, 3) board points."""
+
+    image: str
+    image_points: np.ndarray
+    object_points: np.ndarray
+
+    def __post_init__(self):
+        self.image_points = np.asarray(self.image_points, dtype=np.float64).reshape(-1, 2)
+        self.object_points = np.asarray(self.object_points, dtype=np.float64).reshape(-1, 3)
+
+
+@dataclass
+class CornerSet:
+    """All views of one calibration, plus the views whose board was not found (name → reason)."""
+
+    image_size: tuple[int, int]
+    views: list[View]
+    failed: dict[str, str] = field(default_factory=dict)
+    method: dict[str, str] = field(default_factory=dict)  # image → detector that found it
+
+    def to_dict(self) -> dict:
+        return {**header(FORMAT), "image_size": [int(self.image_size[0]), int(self.image_size[1])],
+                "views": [{"image": v.image, "image_points": v.image_points.tolist(),
+                           "object_points": v.object_points.tolist()} for v in self.views]}
+
+    def save(self, path) -> Path:
+        return write_json(path, self.to_dict())
+
+
+def board_points(pattern: tuple[int, int], square: float) -> np.ndarray:
+    """Board corners (cols·rows, 3) in OpenCV's detection order: row-major, ``cols`` corners per row."""
+    cols, rows = int(pattern[0]), int(pattern[1])
+    j, i = np.mgrid[0:rows, 0:cols]
+    return np.stack([i.ravel() * square, j.ravel() * square, np.zeros(cols * rows)], axis=1).astype(np.float64)
+
+
+# ------------------------------------------------------------------------------------------------ corners file
+def load_corners(path) -> CornerSet:
+    """Read and validate an ``omnitrack-corners`` JSON file."""
+    path = Path(path)
+    obj = read_json(path, FORMAT)
+    where = f"{path}: "
+    size = obj.get("image_size")
+    try:
+        w, h = (int(size[0]), int(size[1]))
+        if len(size) != 2 or w < 1 or h < 1:
+            raise ValueError
+    except (TypeError, ValueError, IndexError):
+        raise ArtefactError(f"{where}image_size = {size!r} must be [width, height] in pixels; fix image_size") \
+            from None
+    views_in = obj.get("views")
+    if not isinstance(views_in, list):
+        raise ArtefactError(f"{where}'views' must be a list of {{image, image_points, object_points}}; fix views")
+    views = []
+    for k, v in enumerate(views_in):
+        if not isinstance(v, dict) or not {"image_points", "object_points"} <= set(v):
+            raise ArtefactError(f"{where}views[{k}] needs image_points and object_points; fix that view")
+        name = str(v.get("image", f"view{k}"))
+        try:
+            ip = np.asarray(v["image_points"], dtype=np.float64)
+            op = np.asarray(v["object_points"], dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ArtefactError(f"{where}views[{k}] ({name}) has non-numeric points; fix that view") from None
+        if ip.ndim != 2 or ip.shape[1] != 2:
+            raise ArtefactError(f"{where}views[{k}] ({name}) image_points has shape {ip.shape}, expected (N, 2)")
+        if op.ndim != 2 or op.shape[1] != 3:
+            raise ArtefactError(f"{where}views[{k}] ({name}) object_points has shape {op.shape}, expected (N, 3)")
+        if len(ip) != len(op):
+            raise ArtefactError(f"{where}views[{k}] ({name}) has {len(ip)} image points but {len(op)} object "
+                                f"points; they must pair up")
+        if not (np.all(np.isfinite(ip)) and np.all(np.isfinite(op))):
+            raise ArtefactError(f"{where}views[{k}] ({name}) holds NaN or inf; fix that view")
+        if np.ptp(op[:, 2]) > 1e-9 * max(1.0, np.ptp(op[:, :2])):
+            raise ArtefactError(f"{where}views[{k}] ({name}) object points are not planar (Z varies); "
+                                f"only planar boards are supported")
+        views.append(View(name, ip, op))
+    return CornerSet((w, h), views)
+
+
+# ------------------------------------------------------------------------------------------------ detection
+def list_images(folder) -> list[Path]:
+    folder = Path(folder)
+    if folder.is_file():
+        return [folder]
+    return sorted((p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTS),
+                  key=lambda p: _natural_key(p.name))
+
+
+def _natural_key(s: str):
+    import re
+
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", s)]
+
+
+def read_grey(path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise InputDataError(f"{path}: cannot read the image (unsupported or corrupt file); remove or convert it")
+    return img
+
+
+def _subpix_window(pts: np.ndarray, pattern: tuple[int, int]) -> int:
+    """Half-window for cornerSubPix: ~0.4 of the smallest distance between grid neighbours, in [2, 10] px."""
+    cols, rows = pattern
+    g = pts.reshape(rows, cols, 2)
+    d = []
+    if cols > 1:
+        d.append(np.linalg.norm(np.diff(g, axis=1), axis=2).ravel())
+    if rows > 1:
+        d.append(np.linalg.norm(np.diff(g, axis=0), axis=2).ravel())
+    dmin = float(np.min(np.concatenate(d)))
+    return int(np.clip(np.floor(0.4 * dmin), 2, 10))
+
+
+def _refine(grey: np.ndarray, pts: np.ndarray, pattern) -> np.ndarray:
+    import cv2
+
+    win = _subpix_window(pts, pattern)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 60, 1e-4)
+    out = cv2.cornerSubPix(grey, pts.reshape(-1, 1, 2).astype(np.float32).copy(), (win, win), (-1, -1), crit)
+    return out.reshape(-1, 2).astype(np.float64)
+
+
+def _grid_ok(pts: np.ndarray, pattern) -> str | None:
+    """None if the grid is plausible, else why not (duplicates, folded rows)."""
+    cols, rows = pattern
+    g = pts.reshape(rows, cols, 2)
+    dh = np.linalg.norm(np.diff(g, axis=1), axis=2) if cols > 1 else np.ones((1, 1))
+    dv = np.linalg.norm(np.diff(g, axis=0), axis=2) if rows > 1 else np.ones((1, 1))
+    if min(dh.min(), dv.min()) < 1.0:
+        return "corners collapse onto each other (< 1 px apart)"
+    # consecutive steps along a row/column must not reverse direction (a fold)
+    for steps in (np.diff(g, axis=1), np.diff(g, axis=0).transpose(1, 0, 2)):
+        if steps.shape[1] < 2:
+            continue
+        dots = np.sum(steps[:, 1:] * steps[:, :-1], axis=2)
+        if np.any(dots <= 0):
+            return "the detected grid folds back on itself"
+    return None
+
+
+def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarray | None, str]:
+    """Find the inner corners of a ``pattern = (cols, rows)`` board in a grey image.
+
+    Returns ``(points (cols·rows, 2) or None, method or the reason for failure)``.
+    """
+    import cv2
+
+    pattern = (int(pattern[0]), int(pattern[1]))
+    sb_flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    attempts = []
+
+    def sb(img, scale=1.0):
+        ok, c = cv2.findChessboardCornersSB(img, pattern, flags=sb_flags)
+        return (c.reshape(-1, 2).astype(np.float64) / scale) if ok else None
+
+    attempts.append(("sb", lambda: sb(grey)))
+    attempts.append(("sb-clahe", lambda: sb(cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8)).apply(grey))))
+    if max(grey.shape) <= 2048:
+        attempts.append(("sb-x2", lambda: sb(cv2.resize(grey, None, fx=2.0, fy=2.0,
+                                                        interpolation=cv2.INTER_CUBIC), 2.0)))
+
+    def classic():
+        flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FILTER_QUADS
+        ok, c = cv2.findChessboardCorners(grey, pattern, flags=flags)
+        return c.reshape(-1, 2).astype(np.float64) if ok else None
+
+    attempts.append(("classic", classic))
+    last = "no board of this pattern found"
+    for name, fn in attempts:
+        pts = fn()
+        if pts is None:
+            continue
+        if name == "sb-x2":
+            # the ×2 image was sampled at pixel centres: x_orig = (x_2 + 0.5) / 2 - 0.5
+            pts = pts + (0.5 / 2.0 - 0.5)
+        bad = _grid_ok(pts, pattern)
+        if bad:
+            last = bad
+            continue
+        pts = _refine(grey, pts, pattern)
+        bad = _grid_ok(pts, pattern)
+        if bad:
+            last = bad
+            continue
+        return pts, name
+    return None, last
+
+
+def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: float,
+                  progress: bool = False) -> CornerSet:
+    """Detect the board in every image; views that fail are kept in ``failed`` with the reason."""
+    size = None
+    views, failed, method = [], {}, {}
+    it: Iterable[Path] = images
+    if progress:
+        try:
+            from tqdm import tqdm  # optional
+
+            it = tqdm(images, desc="corners", unit="img")
+        except ImportError:
+            pass
+    obj = board_points(pattern, square)
+    for p in it:
+        try:
+            grey = read_grey(p)
+        except InputDataError as exc:
+            failed[p.name] = str(exc).split(": ", 1)[-1]
+            continue
+        hw = (grey.shape[1], grey.shape[0])
+        if size is None:
+            size = hw
+        elif hw != size:
+            failed[p.name] = f"image size {hw[0]}x{hw[1]} differs from the first image's {size[0]}x{size[1]}"
+            continue
+        pts, how = detect_corners(grey, pattern)
+        if pts is None:
+            failed[p.name] = how
+            continue
+        views.append(View(p.name, pts, obj))
+        method[p.name] = how
+    return CornerSet(size or (0, 0), views, failed, method)
+
+
+def pattern_hint(images: Sequence[Path], pattern: tuple[int, int], max_images: int = 3) -> str | None:
+    """When no board was found anywhere: try the usual mistakes (squares instead of inner corners, one off) on a
+    few images and return a hint such as ``"a 6x7 board was found in VMRImage0.jpg"``."""
+    import cv2
+
+    cols, rows = pattern
+    cands = [(cols - 1, rows - 1), (cols + 1, rows + 1), (cols - 1, rows), (cols, rows - 1), (cols + 1, rows),
+             (cols, rows + 1)]
+    cands = [c for c in cands if min(c) >= 2]
+    for p in list(images)[:max_images]:
+        try:
+            grey = read_grey(p)
+        except InputDataError:
+            continue
+        small = grey
+        s = 1.0
+        if max(grey.shape) > 1100:
+            s = 1024.0 / max(grey.shape)
+            small = cv2.resize(grey, None, fx=s, fy=s, interpolation=cv2.INTER_AREA)
+        for c in cands:
+            ok, _ = cv2.findChessboardCornersSB(small, c, flags=cv2.CALIB_CB_NORMALIZE_IMAGE)
+            if ok:
+                return f"a {c[0]}x{c[1]} board was found in {p.name}"
+    return None
+
+
+# ------------------------------------------------------------------------------------------------ converters
+def from_ocamcalib_record(rec: dict) -> CornerSet:
+    """Corners of one record of an OCamCalib/ImprovedOcamCalib ``CalibData_ALL*.json`` export.
+
+    OCamCalib stores ``Xp_abs`` = row and ``Yp_abs`` = column, MATLAB 1-based; omnitrack wants u = column,
+    v = row, 0-based: ``u = Yp_abs − 1``, ``v = Xp_abs − 1``. Board points are ``(Xt, Yt, 0)`` in mm.
+    """
+    board = rec["board"]
+    obj = np.stack([np.ravel(board["Xt"]), np.ravel(board["Yt"]), np.zeros(len(np.ravel(board["Xt"])))], axis=1)
+    om = rec["ocam_model"]
+    size = (int(om["width"]), int(om["height"]))
+    views = []
+    names = rec.get("image_files") or []
+    corners = rec["corners_Xp_abs_Yp_abs_1based"]
+    for k in rec["ima_proc_1based"]:
+        xy = np.asarray(corners[str(int(k))], dtype=np.float64)  # (N, 2): [Xp_abs (row), Yp_abs (col)]
+        ip = np.stack([xy[:, 1] - 1.0, xy[:, 0] - 1.0], axis=1)
+        name = names[int(k) - 1] if int(k) - 1 < len(names) else f"view{k}"
+        views.append(View(name, ip, obj))
+    return CornerSet(size, views)
+
+
+def from_opencv_points(path, image_size=None) -> CornerSet:
+    """Corners from an OpenCV FileStorage file with ``objectPoints`` / ``imagePoints`` (cv::omnidir samples)."""
+    import cv2
+
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    if not fs.isOpened():
+        raise InputDataError(f"{path}: not an OpenCV FileStorage file")
+    try:
+        on, pn = fs.getNode("objectPoints"), fs.getNode("imagePoints")
+        if image_size is None:
+            sz = fs.getNode("imageSize")
+            if sz.empty():
+                image_size = None
+            elif sz.isSeq():
+                image_size = tuple(int(sz.at(i).real()) for i in range(min(2, sz.size())))
+            else:
+                image_size = tuple(int(v) for v in np.asarray(sz.mat()).ravel()[:2])
+        views = []
+        for i in range(on.size()):
+            op = np.asarray(on.at(i).mat(), dtype=np.float64).reshape(-1, 3)
+            ip = np.asarray(pn.at(i).mat(), dtype=np.float64).reshape(-1, 2)
+            views.append(View(f"view{i}", ip, op))
+    finally:
+        fs.release()
+    if image_size is None:
+        raise InputDataError(f"{path}: no imageSize; pass image_size")
+    return CornerSet((int(image_size[0]), int(image_size[1])), views)
+
+
+def name_of(path: os.PathLike | str) -> str:
+    return Path(path).name

@@ -1,0 +1,229 @@
+"""Mirror-rim mode: the circular mirror boundary and the blind centre disc from ordinary frames (no board).
+
+1. **Mean frame**: the temporal mean of up to ``MAX_FRAMES`` frames (moving people blur away, the fixed rim stays).
+2. **Edge points**: the mean frame is smoothed, the gradient's radial component about a provisional centre is sampled
+   along ``N_RAYS`` rays; on each ray the outermost strong edge (``|∂I/∂r|`` above the ``EDGE_QUANTILE`` of the
+   ray's values and a fraction of the global maximum) is the rim candidate.
+3. **Robust circle**: RANSAC on three-point circles (inlier band ``RANSAC_TOL_PX``), then algebraic (Kåsa)
+   least squares on the inliers, then the rays are re-cast from the new centre and the fit repeated.
+4. **Blind disc**: the same on the strongest radial edge inside ``INNER_MAX_FRAC`` of the rim radius, the circle's
+   centre constrained near the rim centre; no consistent circle → ``r_min = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ...errors import InputDataError
+
+MAX_FRAMES = 60  # frames averaged from a video / folder
+N_RAYS = 720  # rays cast from the provisional centre
+EDGE_QUANTILE = 0.9  # an edge must be in the top 10 % of its ray's gradient values ...
+EDGE_GLOBAL_FRAC = 0.15  # ... and above this fraction of the strongest edge of the image
+RANSAC_ITERS = 400
+RANSAC_TOL_PX = 3.0
+INNER_MAX_FRAC = 0.5  # the blind disc lies inside this fraction of the rim radius
+INNER_MIN_INLIERS = 0.3  # fraction of the rays that must agree on the blind disc
+
+
+def mean_frame(path) -> np.ndarray:
+    """Grey temporal mean (float32) of a video, an image, or a folder of images."""
+    import cv2
+
+    from .corners import IMAGE_EXTS, list_images
+
+    path = Path(path)
+    frames = []
+    if path.is_dir():
+        files = list_images(path)
+        if not files:
+            raise InputDataError(f"{path}: no images ({', '.join(IMAGE_EXTS)}) in the folder; give frames or a video")
+        step = max(1, len(files) // MAX_FRAMES)
+        for p in files[::step][:MAX_FRAMES]:
+            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise InputDataError(f"{p}: cannot read the image; remove or convert it")
+            frames.append(img.astype(np.float32))
+    elif path.suffix.lower() in IMAGE_EXTS:
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputDataError(f"{path}: cannot read the image")
+        frames.append(img.astype(np.float32))
+    else:
+        cap = cv2.VideoCapture(str(path))
+        if not cap.isOpened():
+            raise InputDataError(f"{path}: cannot open as a video or image; give frames, an image or a video")
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        idx = set(np.linspace(0, max(n - 1, 0), min(MAX_FRAMES, max(n, 1))).astype(int).tolist()) if n > 0 else None
+        i = 0
+        while True:
+            ok, fr = cap.read()
+            if not ok:
+                break
+            if idx is None or i in idx:
+                frames.append(cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY).astype(np.float32))
+            i += 1
+            if idx is None and len(frames) >= MAX_FRAMES:
+                break
+        cap.release()
+        if not frames:
+            raise InputDataError(f"{path}: the video has no readable frames")
+    shapes = {f.shape for f in frames}
+    if len(shapes) > 1:
+        raise InputDataError(f"{path}: frames of different sizes {sorted(shapes)}; give frames of one camera")
+    return np.mean(frames, axis=0)
+
+
+def _radial_gradient(img: np.ndarray):
+    import cv2
+
+    sm = cv2.GaussianBlur(img, (0, 0), 2.0)
+    gx = cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=3)
+    return gx, gy
+
+
+def _sample(img, xs, ys):
+    import cv2
+
+    return cv2.remap(img, xs.astype(np.float32), ys.astype(np.float32), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+
+
+def _ray_edges(gx, gy, centre, r_lo, r_hi, outermost: bool, gmax: float):
+    """Per ray, the outermost (or strongest) radial edge between r_lo and r_hi → points (M, 2)."""
+    th = np.linspace(0, 2 * math.pi, N_RAYS, endpoint=False)
+    r = np.arange(max(1.0, r_lo), r_hi, 0.5)
+    if r.size < 3:
+        return np.zeros((0, 2))
+    ct, st = np.cos(th)[:, None], np.sin(th)[:, None]
+    xs = centre[0] + r[None] * ct
+    ys = centre[1] + r[None] * st
+    g = np.abs(_sample(gx, xs, ys) * ct + _sample(gy, xs, ys) * st)
+    h, w = gx.shape
+    inside = (xs >= 1) & (xs <= w - 2) & (ys >= 1) & (ys <= h - 2)
+    g = np.where(inside, g, 0.0)
+    pts = []
+    for i in range(N_RAYS):
+        gi = g[i]
+        if not inside[i].any():
+            continue
+        thr = max(np.quantile(gi[inside[i]], EDGE_QUANTILE), EDGE_GLOBAL_FRAC * gmax)
+        # local maxima above the threshold
+        pk = np.nonzero((gi[1:-1] >= thr) & (gi[1:-1] >= gi[:-2]) & (gi[1:-1] >= gi[2:]))[0] + 1
+        if pk.size == 0:
+            continue
+        k = pk[-1] if outermost else pk[np.argmax(gi[pk])]
+        pts.append((xs[i, k], ys[i, k]))
+    return np.array(pts).reshape(-1, 2)
+
+
+def fit_circle_lsq(pts: np.ndarray) -> tuple[float, float, float]:
+    """Algebraic (Kåsa) circle fit → (cx, cy, r)."""
+    x, y = pts[:, 0], pts[:, 1]
+    A = np.stack([x, y, np.ones_like(x)], axis=1)
+    b = x * x + y * y
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    cx, cy = sol[0] / 2, sol[1] / 2
+    return float(cx), float(cy), float(math.sqrt(max(sol[2] + cx * cx + cy * cy, 0.0)))
+
+
+def fit_circle_ransac(pts: np.ndarray, rng: np.random.Generator, tol: float = RANSAC_TOL_PX,
+                      centre_near=None, centre_tol=None):
+    """RANSAC circle (three-point hypotheses) then least squares on the inliers → ((cx, cy, r), inlier mask)."""
+    n = len(pts)
+    if n < 3:
+        return None, np.zeros(n, bool)
+    best_inl = None
+    for _ in range(RANSAC_ITERS):
+        i = rng.choice(n, 3, replace=False)
+        try:
+            cx, cy, r = fit_circle_lsq(pts[i])
+        except np.linalg.LinAlgError:
+            continue
+        if not np.isfinite(r) or r <= 0:
+            continue
+        if centre_near is not None and math.hypot(cx - centre_near[0], cy - centre_near[1]) > centre_tol:
+            continue
+        inl = np.abs(np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) - r) < tol
+        if best_inl is None or inl.sum() > best_inl.sum():
+            best_inl = inl
+    if best_inl is None or best_inl.sum() < 3:
+        return None, np.zeros(n, bool)
+    c = fit_circle_lsq(pts[best_inl])
+    for _ in range(3):  # re-select inliers around the refined circle
+        inl = np.abs(np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) - c[2]) < tol
+        if inl.sum() < 3:
+            break
+        c = fit_circle_lsq(pts[inl])
+        best_inl = inl
+    return c, best_inl
+
+
+def detect_rim(img: np.ndarray, seed: int = 0) -> dict:
+    """Rim circle and blind disc of a mean frame → dict(centre, r_max, r_min, inlier fractions)."""
+    img = np.asarray(img, dtype=np.float32)
+    h, w = img.shape
+    gx, gy = _radial_gradient(img)
+    gmax = float(np.quantile(np.hypot(gx, gy), 0.999))
+    rng = np.random.default_rng(seed)
+    centre = ((w - 1) / 2.0, (h - 1) / 2.0)
+    r_hi = math.hypot(w, h) / 2.0
+    circ = None
+    frac = 0.0
+    for _ in range(3):
+        pts = _ray_edges(gx, gy, centre, 0.2 * min(w, h) / 2.0, r_hi, True, gmax)
+        circ, inl = fit_circle_ransac(pts, rng)
+        if circ is None:
+            raise InputDataError("no circular mirror rim found in the frames (no consistent boundary edge); "
+                                 "check that the mirror/lens circle is visible, or write the annulus camera by hand")
+        frac = float(inl.sum()) / N_RAYS
+        centre = (circ[0], circ[1])
+        r_hi = min(circ[2] * 1.15, math.hypot(w, h) / 2.0)
+    cx, cy, r_max = circ
+    # blind disc
+    pts = _ray_edges(gx, gy, (cx, cy), 3.0, INNER_MAX_FRAC * r_max, False, gmax)
+    inner, inl = fit_circle_ransac(pts, rng, centre_near=(cx, cy), centre_tol=0.05 * r_max)
+    r_min = 0.0
+    frac_in = 0.0
+    if inner is not None and inl.sum() >= INNER_MIN_INLIERS * N_RAYS and inner[2] < r_max:
+        r_min = inner[2]
+        frac_in = float(inl.sum()) / N_RAYS
+    return {"centre": (float(cx), float(cy)), "r_max": float(r_max), "r_min": float(r_min),
+            "rim_inlier_fraction": frac, "disc_inlier_fraction": frac_in, "image_size": (w, h)}
+
+
+def annulus_camera(path, mount="ceiling", height_m=None, seed: int = 0):
+    """Detect the rim in frames/video ``path`` → (:class:`omnitrack.camera.AnnulusCamera`, detection dict)."""
+    from ..annulus import AnnulusCamera
+
+    img = mean_frame(path)
+    det = detect_rim(img, seed)
+    w, h = det["image_size"]
+    cx, cy = det["centre"]
+    if not (-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5):
+        raise InputDataError(f"the detected rim centre ({cx:.1f}, {cy:.1f}) lies outside the {w}x{h} image; "
+                             f"the frames do not show a circular mirror boundary")
+    cam = AnnulusCamera(image_size=(w, h), centre=(cx, cy), annulus=(det["r_min"], det["r_max"]), mount=mount,
+                        height_m=height_m, calibration={"source": "rim", "frames": Path(path).name,
+                                                        "rim_inlier_fraction": det["rim_inlier_fraction"],
+                                                        "disc_inlier_fraction": det["disc_inlier_fraction"]})
+    return cam, det
+
+
+def profile_radius(img: np.ndarray, centre, r_lo: float, r_hi: float) -> float:
+    """Independent reference for the rim radius: the radius of the steepest step of the median-over-angles radial
+    intensity profile about a known ``centre`` (used by the validation figures)."""
+    th = np.linspace(0, 2 * math.pi, N_RAYS, endpoint=False)
+    r = np.arange(r_lo, r_hi, 0.5)
+    xs = centre[0] + r[None] * np.cos(th)[:, None]
+    ys = centre[1] + r[None] * np.sin(th)[:, None]
+    import cv2
+
+    sm = cv2.GaussianBlur(np.asarray(img, np.float32), (0, 0), 2.0)
+    prof = np.median(_sample(sm, xs, ys), axis=0)
+    d = np.abs(np.gradient(prof))
+    return float(r[int(np.argmax(d))])

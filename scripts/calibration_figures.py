@@ -1,0 +1,171 @@
+"""Every figure of issue #4's "Must show", printed as tables (markdown).
+
+    python scripts/calibration_figures.py [--data ../shared/data] [--out bench-results/calibration_figures.md]
+    [--skip-detection]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+ANCHORS = {"VMRImage": (0.326, 0.347), "Fisheye1_": (0.379, 0.401), "Fisheye2_": (0.094, 0.116)}
+SETS = {"VMRImage": ("ocamcalib/images/VMRImage", (6, 7), 30.0), "Fisheye1_": ("ocamcalib/images/Fisheye1_", (6, 8), 32.5),
+        "Fisheye2_": ("ocamcalib/images/Fisheye2_748", (6, 8), 117.0),
+        "mei-paracatadioptric": ("mei-paracatadioptric/images_png", (6, 8), 42.0)}
+
+
+def fits_for(cs, loss="soft_l1"):
+    from omnitrack.camera.calibrate import bundle, fit_mei, fit_scaramuzza, scaramuzza_fit
+
+    out = {}
+    t = time.perf_counter()
+    out["mei"] = fit_mei(cs, loss)
+    out["mei+skew"] = fit_mei(cs, loss, fit_skew=True)
+    out["scaramuzza"] = fit_scaramuzza(cs, loss)
+    data = bundle.Data.from_views(cs.views)
+    m4, s4 = scaramuzza_fit.fit_degree(data, cs.image_size, 4, loss)
+    out["_scaramuzza_deg4_rms"] = s4.rms
+    out["_time"] = time.perf_counter() - t
+    return out
+
+
+def reference_table(D: Path, lines: list[str]):
+    from omnitrack.camera.calibrate import corners as C
+
+    d = json.loads((D / "ocamcalib/reference/CalibData_ALL2.json").read_text())
+    lines += ["## OCamCalib sub-pixel corners (CalibData_ALL2.json) — Euclidean RMS px", "",
+              "| set | views | mei (s=0) | mei (skew free) | scaramuzza (degree by CV) | scaramuzza deg 4 | best | "
+              "anchor one / each | one ok | each ok |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for rec in d["calibrations"]:
+        name = rec["calib_name"]
+        cs = C.from_ocamcalib_record(rec)
+        f = fits_for(cs)
+        best = min(f["mei"].rms, f["mei+skew"].rms, f["scaramuzza"].rms)
+        one, each = ANCHORS[name]
+        each_ok = max(f["mei"].rms, f["scaramuzza"].rms) <= each + 5e-4
+        lines.append(f"| {name} | {len(cs.views)} | {f['mei'].rms:.4f} (ξ {f['mei'].camera.xi:.3f}) | "
+                     f"{f['mei+skew'].rms:.4f} | {f['scaramuzza'].rms:.4f} (N={f['scaramuzza'].extra['degree']}) | "
+                     f"{f['_scaramuzza_deg4_rms']:.4f} | {best:.4f} | {one} / {each} | "
+                     f"{'yes' if best <= one + 5e-4 else 'no'} | {'yes' if each_ok else 'no'} |")
+        print(lines[-1], flush=True)
+    lines.append("")
+
+
+def detection_table(D: Path, lines: list[str]):
+    from omnitrack.camera.calibrate import corners as C
+
+    lines += ["## Own corner detection on the raw images", "",
+              "| set | images | views found | detectors | mei RMS (ξ) | scaramuzza RMS (N) | detect s | fit s |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, (rel, pat, sq) in SETS.items():
+        files = C.list_images(D / rel)
+        t = time.perf_counter()
+        cs = C.detect_folder(files, pat, sq)
+        td = time.perf_counter() - t
+        meth = {}
+        for v in cs.method.values():
+            meth[v] = meth.get(v, 0) + 1
+        if len(cs.views) >= 3:
+            f = fits_for(cs)
+            row = (f"{f['mei'].rms:.4f} ({f['mei'].camera.xi:.3f}) | {f['scaramuzza'].rms:.4f} "
+                   f"({f['scaramuzza'].extra['degree']}) | {td:.1f} | {f['_time']:.1f}")
+        else:
+            row = f"– | – | {td:.1f} | –"
+        lines.append(f"| {name} | {len(files)} | {len(cs.views)} | {meth} | {row} |")
+        print(lines[-1], flush=True)
+    for fn in ("omni_calib_data_opencv_contrib.xml", "omni_calib_data_lai_repo.xml"):
+        cs = C.from_opencv_points(D / "opencv-omnidir/points" / fn)
+        f = fits_for(cs)
+        lines.append(f"| opencv-omnidir {fn} (point file) | – | {len(cs.views)} | – | {f['mei'].rms:.4f} "
+                     f"({f['mei'].camera.xi:.3f}) | {f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) "
+                     f"| – | {f['_time']:.1f} |")
+        print(lines[-1], flush=True)
+    lines.append("")
+
+
+def synthetic_table(lines: list[str]):
+    from omnitrack.camera import MeiCamera
+    from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, synthetic
+
+    true = MeiCamera(xi=1.1, fx=280.0, fy=279.0, k1=0.05, k2=0.01, image_size=(1024, 768), centre=(515.3, 384.7),
+                     annulus=(60, 370))
+    a0, a1 = (float(v) for v in true.ray_angle(np.array([63.0, 367.0])))
+    lines += ["## Synthetic boards (true Mei camera, 20 boards 9x6, σ = 0.2 px per coordinate)", "",
+              "| seed | model | RMS px | noise floor px | ratio | ray err RMS deg (aligned) | max deg | "
+              "RMS deg (raw frame) |", "|---|---|---|---|---|---|---|---|"]
+    for seed in (0, 1, 2):
+        cs, _ = synthetic.board_views(true, 20, (9, 6), 30.0, 0.2, np.random.default_rng(seed),
+                                      distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
+        for fn in (fit_mei, fit_scaramuzza):
+            f = fn(cs)
+            m = f.solution.residuals.size
+            floor = 0.2 * math.sqrt(2) * math.sqrt((m - f.solution.jac.shape[1]) / m)
+            mx, rms = synthetic.ray_error_deg(true, f.camera)
+            _, rraw = synthetic.ray_error_deg(true, f.camera, align=False)
+            lines.append(f"| {seed} | {f.model} | {f.rms:.4f} | {floor:.4f} | {f.rms / floor:.3f} | {rms:.4f} | "
+                         f"{mx:.4f} | {rraw:.4f} |")
+            print(lines[-1], flush=True)
+    lines.append("")
+
+
+def rim_table(D: Path, lines: list[str]):
+    from omnitrack.camera.calibrate import rim
+
+    cases = [("VMRImage (10 frames)", D / "ocamcalib/images/VMRImage", (515.39, 382.28), "OCamCalib ALL2 centre"),
+             ("mei-paracatadioptric (10 frames)", D / "mei-paracatadioptric/images_png", (641.923, 518.569),
+              "Mei toolbox initial estimate (1-based → 0-based)"),
+             ("pyomniunwarp v0.2", D / "pyomniunwarp-catadioptric/v0.2/example.jpg", (674.318875 + 300, 545.872616),
+              "calib_results.txt centre + crop offset 300"),
+             ("pyomniunwarp v0.1", D / "pyomniunwarp-catadioptric/v0.1/example.jpg",
+              (608.819613 + 310, 489.624522 + 80), "scara.yaml centre + crop offset (310, 80)"),
+             ("opencv-omnidir (18 frames)", D / "opencv-omnidir/images", None, "none known")]
+    lines += ["## Mirror-rim mode", "",
+              "Reference radius: the steepest step of the median-over-angles radial intensity profile about the "
+              "reference centre (or the detected centre when none is known) — an estimator independent of the "
+              "edge-point circle fit.", "",
+              "| frames | centre found | reference centre | centre err px | r_max | reference r | r err % | r_min |",
+              "|---|---|---|---|---|---|---|---|"]
+    for name, p, c, why in cases:
+        img = rim.mean_frame(p)
+        det = rim.detect_rim(img)
+        refc = c or det["centre"]
+        hmax = math.hypot(*img.shape) / 2
+        rr = rim.profile_radius(img, refc, 0.3 * det["r_max"], min(1.3 * det["r_max"], hmax))
+        dc = math.hypot(det["centre"][0] - refc[0], det["centre"][1] - refc[1]) if c else float("nan")
+        lines.append(f"| {name} | ({det['centre'][0]:.1f}, {det['centre'][1]:.1f}) | "
+                     f"{'(%.1f, %.1f)' % c if c else '–'} ({why}) | {dc:.2f} | {det['r_max']:.1f} | {rr:.1f} | "
+                     f"{100 * (det['r_max'] - rr) / rr:+.2f} | {det['r_min']:.1f} |")
+        print(lines[-1], flush=True)
+    lines.append("")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    ap.add_argument("--out", type=Path, default=Path("bench-results/calibration_figures.md"))
+    ap.add_argument("--skip-detection", action="store_true")
+    a = ap.parse_args(argv)
+    lines = ["# omnitrack calibrate — issue #4 figures", ""]
+    reference_table(a.data, lines)
+    synthetic_table(lines)
+    rim_table(a.data, lines)
+    if not a.skip_detection:
+        detection_table(a.data, lines)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    print(f"written {a.out}")
+
+
+if __name__ == "__main__":
+    main()
