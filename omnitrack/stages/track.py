@@ -7,6 +7,7 @@ process pool with ``jobs > 1``; a failing sequence is reported and the others co
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import time
 import zlib
@@ -48,37 +49,444 @@ def _load_camera(ws: Workspace):
     return loader(ws.camera)
 
 
-def _detections_from_external(path: Path, centre) -> dict[str, tuple[np.ndarray, int, Any]]:
-    """External detections (MOT det.txt, CEPDOF / DAFTrack rotated-box JSON, or a folder of them) → tables."""
+# --------------------------------------------------------------------------------------------------------------
+# External detections: MOT det.txt, CEPDOF / COCO rotated-box JSON (with images, or a bare results list),
+# DAFTrack frame lists, omnitrack annotations
+# --------------------------------------------------------------------------------------------------------------
+def _external_files(path: Path) -> list[Path]:
+    """The detection files of ``--detections``: the file itself, or in a folder every ``<seq>/det/det.txt`` (else
+    every ``*.txt`` but ``gt.txt``) and every ``*.json(.gz)`` (but ``*.spec.json``)."""
+    if path.is_file():
+        return [path]
+    txt = sorted(path.rglob("det/det.txt")) or sorted(
+        p for p in path.rglob("*.txt") if p.is_file() and p.name != "gt.txt")
+    js = sorted(p for p in path.rglob("*") if p.is_file() and p.name.endswith((".json", ".json.gz"))
+                and not p.name.endswith(".spec.json"))
+    if not txt and not js:
+        raise UsageError(f"--detections {path}: the folder holds no MOT det.txt or rotated-box JSON files")
+    return txt + js
+
+
+def _seqinfo(path: Path) -> dict[str, str]:
+    """``seqinfo.ini`` beside a MOT detections file (``<seq>/det/det.txt`` → ``<seq>/seqinfo.ini``), as a dict."""
+    import re
+
+    for folder in (path.parent, path.parent.parent):
+        ini = folder / "seqinfo.ini"
+        if ini.is_file():
+            out = {"__folder__": str(folder)}
+            for line in ini.read_text(encoding="utf-8", errors="replace").splitlines():
+                m = re.match(r"\s*([A-Za-z_]\w*)\s*=\s*(.*?)\s*$", line)
+                if m:
+                    out[m.group(1)] = m.group(2)
+            return out
+    return {}
+
+
+def _ini_int(info: dict, key: str, path: Path) -> int | None:
+    from ..errors import InputDataError
+
+    if key not in info:
+        return None
+    try:
+        v = int(float(info[key]))
+    except ValueError:
+        raise InputDataError(f"{info['__folder__']}/seqinfo.ini: {key} = {info[key]!r} is not a number "
+                             f"(needed for {path.name}); fix seqinfo.ini") from None
+    return v
+
+
+def _read_mot_detections(path: Path):
+    """MOT det.txt → (aabb BoxSequence, centre from seqinfo.ini or None, frames folder or None, fps or None)."""
+    from ..errors import InputDataError
     from ..io import external as ex
+
+    info = _seqinfo(path)
+    name = path.parent.parent.name if path.parent.name == "det" else path.stem
+    n = _ini_int(info, "seqLength", path) or 0
+    seq = ex.read_mot(path, is_gt=False, name=name, n_frames=n)
+    bad = (seq.boxes[:, 2] <= 0) | (seq.boxes[:, 3] <= 0) if len(seq) else np.zeros(0, bool)
+    if bad.any():  # name the first bad line (read_mot keeps no line numbers: find it again)
+        for ln, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), start=1):
+            parts = [v for v in line.replace(",", " ").split() if v]
+            if len(parts) >= 6 and (float(parts[4]) <= 0 or float(parts[5]) <= 0):
+                raise InputDataError(f"{path}: line {ln} has a box of width {parts[4]} / height {parts[5]}; MOT "
+                                     f"boxes need width > 0 and height > 0")
+    centre = None
+    w, h = _ini_int(info, "imWidth", path), _ini_int(info, "imHeight", path)
+    if w and h:
+        centre = ((w - 1) / 2.0, (h - 1) / 2.0)
+    frames_dir = None
+    if info:
+        d = Path(info["__folder__"]) / info.get("imDir", "img1")
+        frames_dir = d if d.is_dir() else None
+    fps = None
+    if "frameRate" in info:
+        try:
+            fps = float(info["frameRate"])
+        except ValueError:
+            fps = None
+    return seq, centre, frames_dir, fps
+
+
+def _json_item_lines(text: str, key: str | None) -> list[int] | None:
+    """Line numbers (1-based) of the items of a JSON list: the top level (``key`` None) or the value of a
+    top-level object's ``key``. None when the text is not shaped that way. Only called to name a bad item."""
+    dec = json.JSONDecoder()
+    n = len(text)
+
+    def skip(i):
+        while i < n and text[i] in " \t\r\n":
+            i += 1
+        return i
+
+    try:
+        i = skip(0)
+        if key is not None:
+            if text[i] != "{":
+                return None
+            i = skip(i + 1)
+            while text[i] != "}":
+                k, i = dec.raw_decode(text, i)
+                i = skip(i)
+                if text[i] != ":":
+                    return None
+                i = skip(i + 1)
+                if k == key:
+                    break
+                _, i = dec.raw_decode(text, i)
+                i = skip(i)
+                if text[i] == ",":
+                    i = skip(i + 1)
+            else:
+                return None
+        if text[i] != "[":
+            return None
+        i = skip(i + 1)
+        lines, pos, line = [], 0, 1
+        while text[i] != "]":
+            line += text.count("\n", pos, i)
+            pos = i
+            lines.append(line)
+            _, i = dec.raw_decode(text, i)
+            i = skip(i)
+            if text[i] == ",":
+                i = skip(i + 1)
+        return lines
+    except (ValueError, IndexError):
+        return None
+
+
+def _read_json_text(path: Path) -> tuple[str, Any]:
+    import gzip
+
+    from ..errors import InputDataError
+
+    try:
+        if path.name.endswith(".gz"):
+            with gzip.open(path, "rt", encoding="utf-8") as fh:
+                text = fh.read()
+        else:
+            text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError, EOFError) as exc:
+        raise InputDataError(f"{path}: cannot read ({exc}); check the file") from None
+    try:
+        return text, json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputDataError(f"{path}: line {exc.lineno} column {exc.colno}: not valid JSON ({exc.msg}); fix the "
+                             f"file") from None
+
+
+def _read_coco_detections(path: Path, text: str, obj: Any):
+    """COCO / CEPDOF rotated-box detections → a rotated BoxSequence (with scores).
+
+    Either ``{"images": [{id, file_name, width, height}], "annotations": [{image_id, bbox, score}]}`` (the image
+    size gives the centre) or a bare COCO results list ``[{image_id, bbox, score}]``; ``bbox`` is
+    ``[cx, cy, w, h, angle_deg]`` (clockwise, h along the person). Frames follow the image names / ids
+    (``<stem>_NNNNNN`` → NNNNNN − 1, as for the ground truth)."""
+    from ..errors import InputDataError
+    from ..io import external as ex
+
+    key = "annotations" if isinstance(obj, dict) else None
+    anns = obj["annotations"] if key else obj
+    if not isinstance(anns, list):
+        raise InputDataError(f"{path}: 'annotations' must be a list of {{image_id, bbox, score}}")
+
+    def bad(k, what):
+        lines = _json_item_lines(text, key)
+        where = f"line {lines[k]}" if lines and k < len(lines) else f"entry {k}"
+        raise InputDataError(f"{path}: {where} ({key or 'detection'} {k}): {what}")
+
+    size = None
+    if key:
+        images = obj.get("images")
+        if not isinstance(images, list) or not all(isinstance(im, dict) and "id" in im for im in images):
+            raise InputDataError(f"{path}: 'images' must be a list of {{id, file_name, width, height}}")
+        frames = ex._frame_numbers([im.get("file_name", im["id"]) for im in images])
+        fmap = {im["id"]: f for im, f in zip(images, frames)}
+        try:
+            sizes = {(int(im["width"]), int(im["height"])) for im in images if "width" in im and "height" in im}
+        except (TypeError, ValueError):
+            raise InputDataError(f"{path}: image width/height must be integers") from None
+        size = next(iter(sizes)) if len(sizes) == 1 else None
+        n_frames = (max(frames) + 1) if frames else 0
+    else:
+        ids = []
+        for k, a in enumerate(anns):
+            if not isinstance(a, dict) or "image_id" not in a:
+                bad(k, "expected an object with image_id, bbox [cx, cy, w, h, angle_deg] and score")
+            ids.append(a["image_id"])
+        uniq = sorted(set(ids), key=lambda v: (str(type(v)), v))
+        fmap = dict(zip(uniq, ex._frame_numbers([str(v) for v in uniq])))
+        n_frames = (max(fmap.values()) + 1) if fmap else 0
+    fr, rows, sc = [], [], []
+    for k, a in enumerate(anns):
+        if not isinstance(a, dict):
+            bad(k, "expected an object with image_id, bbox [cx, cy, w, h, angle_deg] and score")
+        if a.get("image_id") not in fmap:
+            bad(k, f"image_id {a.get('image_id')!r} is not in 'images'")
+        b = a.get("bbox")
+        try:
+            b = [float(v) for v in b]
+        except (TypeError, ValueError):
+            bad(k, f"bbox {b!r} is not a list of numbers")
+        if len(b) != 5:
+            bad(k, f"bbox has {len(b)} values; rotated boxes are [cx, cy, w, h, angle_deg]")
+        if not all(np.isfinite(b)) or b[2] <= 0 or b[3] <= 0:
+            bad(k, f"bbox {b} needs finite values and width, height > 0")
+        s = a.get("score", 1.0)
+        try:
+            s = float(s)
+        except (TypeError, ValueError):
+            bad(k, f"score {s!r} is not a number")
+        if not np.isfinite(s):
+            bad(k, f"score {s} is not finite")
+        fr.append(fmap[a["image_id"]])
+        rows.append(b)
+        sc.append(s)
+    centre = ((size[0] - 1) / 2.0, (size[1] - 1) / 2.0) if size else None
+    return ex.BoxSequence(path.name.split(".")[0], "rotated", n_frames, fr, np.asarray(rows).reshape(-1, 5),
+                          scores=np.asarray(sc), centre=centre, image_size=size)
+
+
+def _read_external(path: Path):
+    """One detections file → (BoxSequence, centre from the file or None, frames folder or None, fps or None)."""
+    from ..errors import InputDataError
+    from ..io import external as ex
+
+    if path.suffix == ".txt":
+        return _read_mot_detections(path)
+    text, obj = _read_json_text(path)
+    if isinstance(obj, dict) and obj.get("format") == "omnitrack-annotations":
+        from ..io.annotations import Annotations
+
+        seq = ex.from_annotations(Annotations.from_json(obj, path))
+        seq.scores = np.ones(len(seq))
+        seq.probs = seq.scores
+        seq.ids = None
+    elif isinstance(obj, dict) and "annotations" in obj:
+        seq = _read_coco_detections(path, text, obj)
+    elif isinstance(obj, list) and obj and isinstance(obj[0], dict) and "image_id" in obj[0]:
+        seq = _read_coco_detections(path, text, obj)
+    elif isinstance(obj, list) and obj and isinstance(obj[0], dict) and "img_name" in obj[0]:
+        seq = ex.read_daftrack_json(path, obj)
+    elif isinstance(obj, list) and not obj:
+        raise InputDataError(f"{path}: the detection list is empty; nothing to track")
+    else:
+        raise InputDataError(f"{path}: not a detections JSON (expected COCO/CEPDOF rotated boxes {{images, "
+                             f"annotations}}, a COCO results list [{{image_id, bbox, score}}] or a DAFTrack list "
+                             f"[{{img_name, bboxes, scores}}])")
+    frames_dir = None
+    stem = path.name.split(".")[0]
+    from ..io.frames import is_source
+
+    for cand in (path.parent / stem, path.parent.parent / stem):
+        if cand != path and cand.is_dir() and is_source(cand):
+            frames_dir = cand
+            break
+    return seq, seq.centre, frames_dir, None
+
+
+def _estimate_centre(seq) -> tuple[tuple[float, float], str] | None:
+    """A coarse centre from the boxes when nothing else gives it: radially oriented people (an overhead view).
+
+    Rotated boxes: :func:`omnitrack.track.simulate.estimate_centre` (their long axes meet at the centre).
+    Axis-aligned boxes: only strongly elongated boxes tell a direction (tall → the centre is above/below them,
+    wide → beside them); they are turned into rotated boxes along their long side and fed to the same estimator,
+    which needs both orientations. None when the boxes do not determine it."""
+    from ..track.simulate import estimate_centre
+
+    b = seq.boxes
+    if seq.kind == "rotated":
+        el = np.abs(b[:, 3] - b[:, 2]) > 0.2 * np.maximum(b[:, 2], b[:, 3])
+        if el.sum() < 3:
+            return None
+        a = np.radians(b[el, 4])
+        # the long axes must not all be parallel (a single direction leaves the centre free along it)
+        if np.abs(np.mean(np.exp(2j * a))) > 0.995:
+            return None
+        c = estimate_centre(b)
+        return c, "estimated from the rotated boxes' long axes"
+    if seq.kind == "aabb":
+        w, h = b[:, 2], b[:, 3]
+        tall, wide = h >= 1.5 * w, w >= 1.5 * h
+        if tall.sum() < 3 or wide.sum() < 3:
+            return None
+        pick = tall | wide
+        cx, cy = b[pick, 0] + 0.5 * w[pick], b[pick, 1] + 0.5 * h[pick]
+        long_, short = np.maximum(w, h)[pick], np.minimum(w, h)[pick]
+        ang = np.where(tall[pick], 0.0, -90.0)
+        c = estimate_centre(np.stack([cx, cy, short, long_, ang], axis=1))
+        return c, "estimated from elongated axis-aligned boxes (coarse)"
+    return None
+
+
+def _detections_from_external(path: Path, centre, camera_hint: str | None = None
+                              ) -> tuple[dict[str, dict[str, Any]], dict[str, str]]:
+    """External detections (a file or a folder of them) → ``({seq: job fields}, {seq: error})``.
+
+    Centre, in order: ``centre`` (the camera's, when the workspace has camera.yaml), the image size in the file
+    (COCO ``images``) or in ``seqinfo.ini`` beside a MOT file, an estimate from the boxes (warned), else a
+    UsageError asking for a camera.yaml. A bad single file raises; in a folder, a bad file fails its sequence only.
+    """
+    from ..errors import InputDataError
     from ..io.tables import DETECTION_DTYPE
 
     path = Path(path)
     if not path.exists():
         raise UsageError(f"--detections {path}: not found; give a MOT det.txt, a rotated-box JSON or a folder")
-    files = [path] if path.is_file() else sorted(
-        p for p in path.rglob("*") if p.is_file() and (p.suffix == ".txt" or p.name.endswith((".json", ".json.gz"))))
-    out = {}
+    files = _external_files(path)
+    single = path.is_file()
+    out: dict[str, dict[str, Any]] = {}
+    failed: dict[str, str] = {}
     for p in files:
-        if p.suffix == ".txt":
-            seq = ex.read_mot(p, is_gt=False, name=p.parent.parent.name if p.parent.name == "det" else p.stem)
+        try:
+            seq, file_centre, frames_dir, fps = _read_external(p)
+            if seq.name in out:
+                raise InputDataError(f"{p}: sequence {seq.name!r} appears twice under {path}; rename one")
+            c, how = (tuple(map(float, centre)), "camera") if centre is not None else (file_centre, "image size")
+            if c is None and seq.kind != "polar":
+                est = _estimate_centre(seq)
+                if est is not None:
+                    c, how = est
+                    log.warning("track: %s: no camera.yaml and no image size; camera centre %s (%.1f, %.1f) — "
+                                "write a camera.yaml (e.g. an annulus camera) for exact polar boxes",
+                                p, how, c[0], c[1])
+            if c is None:
+                raise UsageError(f"{p}: converting its boxes to polar needs the camera centre, and neither the file "
+                                 f"(image size / seqinfo.ini) nor the boxes give it; write {camera_hint or 'camera.yaml'}"
+                                 f" (e.g. an annulus camera: model annulus, image_size, centre, annulus)")
+            polar = seq.boxes_as("polar", c)
+            xy = seq.boxes_as("centre", c) if seq.kind != "polar" else polar_centres(polar, c)
+            t = np.zeros(len(seq), dtype=DETECTION_DTYPE)
+            t["frame"] = seq.frame
+            if len(polar):
+                t["theta"], t["dtheta"], t["r_in"], t["r_out"] = polar.T
+                t["x"], t["y"] = xy[:, 0], xy[:, 1]
+            sc = seq.scores if seq.scores is not None else np.ones(len(seq))
+            t["score"] = sc
+            pr = seq.probs if seq.probs is not None else sc
+            if len(pr) and (pr.min() < 0 or pr.max() > 1):
+                log.warning("track: %s: scores span [%.3g, %.3g], not probabilities; all detections are kept "
+                            "(track.min_prob does not apply) and scores only rank them", p, pr.min(), pr.max())
+                pr = np.ones(len(seq))
+            t["prob"] = pr
+            out[seq.name] = {"table": t, "n_frames": seq.n_frames, "centre": tuple(map(float, c)),
+                             "centre_source": how, "digest": digest_file(p), "file": str(p),
+                             "frames_dir": str(frames_dir) if frames_dir else None, "fps": fps}
+        except OmnitrackError as exc:
+            if single:
+                raise
+            failed[p.name.split(".")[0] if p.name != "det.txt" else p.parent.parent.name] = str(exc)
+    return out, failed
+
+
+def _resolve_inputs(inputs) -> tuple[set[str], dict[str, Path]]:
+    """CLI inputs → (sequence names to restrict to, {sequence: frame source}).
+
+    An input that exists on disk (a video, a frame folder, a folder of them or a dataset folder with ``videos/`` /
+    ``frames/``) names the sequences inside it and gives their frames; anything else (or a ``.csv``) is a sequence
+    name (the stem of a detections CSV)."""
+    from ..io.frames import discover_sources, sequence_name
+
+    names: set[str] = set()
+    sources: dict[str, Path] = {}
+    for raw in inputs:
+        p = Path(str(raw))
+        mot = ([p] if (p / "seqinfo.ini").is_file() else sorted(q.parent for q in p.glob("*/seqinfo.ini"))
+               ) if p.is_dir() else []
+        if mot:  # MOTChallenge sequence folder(s): <seq>/seqinfo.ini names the frame folder (imDir, default img1)
+            for d in mot:
+                info = _seqinfo(d / "seqinfo.ini")
+                sources.setdefault(d.name, d / info.get("imDir", "img1"))
+                names.add(d.name)
+            continue
+        if p.exists() and not (p.is_file() and p.suffix == ".csv"):
+            for src in discover_sources([p]):
+                sources.setdefault(sequence_name(src), src)
+                names.add(sequence_name(src))
         else:
-            seq = next(iter(ex.read_ground_truth(p).values()))
-        c = centre if centre is not None else seq.centre
-        if c is None:
-            raise UsageError(f"{p}: converting its boxes to polar needs the camera centre; add camera.yaml to the "
-                             f"workspace or give the centre")
-        polar = seq.boxes_as("polar", c)
-        xy = seq.boxes_as("centre", c) if seq.kind != "polar" else polar_centres(polar, c)
-        t = np.zeros(len(seq), dtype=DETECTION_DTYPE)
-        t["frame"] = seq.frame
-        t["theta"], t["dtheta"], t["r_in"], t["r_out"] = polar.T if len(polar) else np.zeros((4, 0))
-        t["x"], t["y"] = (xy[:, 0], xy[:, 1]) if len(xy) else (0.0, 0.0)
-        sc = seq.scores if seq.scores is not None else np.ones(len(seq))
-        t["score"] = sc
-        t["prob"] = seq.probs if seq.probs is not None else sc
-        out[seq.name] = (t, seq.n_frames, tuple(map(float, c)), digest_file(p))
-    return out
+            names.add(p.name.removesuffix(".csv"))
+    return names, sources
+
+
+OVERLAY_STAGE = "track-overlay"
+OVERLAY_VERSION = 1
+
+
+def overlay_path(ws: Workspace, seq: str) -> Path:
+    return ws.overlays_dir / f"{seq}.tracks.mp4"
+
+
+def overlay_one(job: dict) -> dict:
+    """One overlay video: a pure function of (tracks CSV, frames, centre, annulus, mount, output path)."""
+    from ..io import tables
+    from ..io.frames import open_source
+    from ..io.overlay import write_track_overlay
+
+    t0 = time.perf_counter()
+    tr = tables.read_tracks(job["tracks"])
+    src = open_source(job["source"], fps=job.get("fps"))
+    n = write_track_overlay(job["output"], src.frames(), tr, job["centre"], src.fps, annulus=job.get("annulus"),
+                            outer_top=job.get("outer_top", True))
+    return {"frames": n, "path": job["output"], "seconds": round(time.perf_counter() - t0, 3)}
+
+
+def _overlays(ws: Workspace, camera, cam_digest: str, jobs_done: list[dict], sources: dict[str, Path], force: bool,
+              result: dict) -> None:
+    """Write overlays/<seq>.tracks.mp4 for every tracked sequence whose frames can be found (warn otherwise)."""
+    from ..workspace import digest_path
+
+    man = ws.manifest()
+    for j in jobs_done:
+        seq = j["sequence"]
+        src = sources.get(seq) or (Path(j["frames_dir"]) if j.get("frames_dir") else None)
+        if src is None or not src.exists():
+            log.warning("track: no frames found for sequence %s, so no overlay video; give its video or frame "
+                        "folder (or the dataset folder) as an input", seq)
+            continue
+        out = overlay_path(ws, seq)
+        tracks_csv = ws.tracks(seq)
+        try:
+            meta = read_json(ws.tracks_meta(seq), "omnitrack-tracks-meta")
+            job = {"tracks": str(tracks_csv), "source": str(src), "output": str(out), "fps": j.get("fps"),
+                   "centre": tuple(map(float, meta["centre"])),
+                   "annulus": tuple(map(float, camera.annulus)) if camera is not None else None,
+                   "outer_top": getattr(camera, "mount", "ceiling") != "floor"}
+            key = Manifest.make_key({"tracks": digest_file(tracks_csv), "frames": digest_path(src),
+                                     "camera": cam_digest}, {k: job[k] for k in ("centre", "annulus", "outer_top",
+                                                                                 "fps")},
+                                    {"overlay": OVERLAY_VERSION})
+            if not force and man.is_current(OVERLAY_STAGE, seq, key, [out]):
+                result["overlays"][seq] = {"path": str(out), "skipped": True}
+                continue
+            info = overlay_one(job)
+            man.record(OVERLAY_STAGE, seq, key, outputs=[str(out)])
+            result["overlays"][seq] = info
+            log.info("track: overlay %s (%d frames, %.1f s)", out, info["frames"], info["seconds"])
+        except Exception as exc:  # noqa: BLE001 - reported per sequence, the others still get their video
+            result["failed"][seq] = f"overlay: {exc}" if isinstance(exc, OmnitrackError) else \
+                f"overlay: {type(exc).__name__}: {exc}"
 
 
 def polar_centres(polar, centre):
@@ -139,9 +547,14 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
         centre=None) -> dict:
     """Track every sequence of ``detections/`` (or the external ``detections`` file/folder).
 
-    ``inputs`` restricts to these sequence names (or detections CSV paths). ``tracker`` overrides
+    ``inputs`` restricts to these sequences: names (or detections CSV paths), or frame sources — videos, frame
+    folders, folders of them, dataset folders — which also give the frames for ``overlay``. ``tracker`` overrides
     ``track.tracker``. Without a camera.yaml only ``detections_only`` works; the centre then comes from
-    ``detections/<seq>.json`` (key ``centre``) or ``centre``. Returns ``{"done", "skipped", "failed", "results"}``.
+    ``detections/<seq>.json`` (key ``centre``) or ``centre``; for external ``detections`` see
+    :func:`_detections_from_external`. ``overlay`` writes ``overlays/<seq>.tracks.mp4`` (omni frame with sector
+    boxes, ids and trails, the panorama below) for every sequence whose frames are found — from ``inputs``, the
+    MOT ``img1/`` folder or a frame folder named like a JSON detections file — and warns for the others.
+    Returns ``{"done", "skipped", "failed", "results", "overlays"}``.
     """
     sec = _section(cfg)
     if tracker is not None:
@@ -157,14 +570,21 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
     cam_centre = tuple(map(float, camera.centre)) if camera is not None else None
     cam_digest = digest_file(ws.camera) if camera is not None else "none"
     jobs_in: list[dict] = []
-    names = {Path(str(i)).name.removesuffix(".csv") for i in inputs}
+    names, sources = _resolve_inputs(inputs)
+    pre_failed: dict[str, str] = {}
     if detections is not None:
         given = centre if centre is not None else cam_centre
-        for seq, (table, n_frames, c, dig) in _detections_from_external(Path(detections), given).items():
+        ext, pre_failed = _detections_from_external(Path(detections), given, camera_hint=str(ws.camera))
+        if names:
+            pre_failed = {k: v for k, v in pre_failed.items() if k in names}
+        for seq, e in ext.items():
             if names and seq not in names:
                 continue
-            jobs_in.append({"sequence": seq, "detections": table, "n_frames": n_frames, "centre": c,
-                            "inputs": {"detections": dig, "camera": cam_digest}})
+            c = e["centre"]
+            jobs_in.append({"sequence": seq, "detections": e["table"], "n_frames": e["n_frames"], "centre": c,
+                            "frames_dir": e["frames_dir"], "fps": e["fps"],
+                            "inputs": {"detections": e["digest"], "camera": cam_digest,
+                                       "centre": f"{c[0]:.4f},{c[1]:.4f}"}})
     else:
         if not ws.detections_dir.is_dir():
             raise MissingArtefactError(f"no detections at {ws.detections_dir}; run `omnitrack detect` first or give "
@@ -181,12 +601,15 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
             meta = read_json(meta_path) if meta_path.exists() else {}
             c = cam_centre or (tuple(map(float, meta["centre"])) if "centre" in meta else None) or \
                 (tuple(map(float, centre)) if centre is not None else None)
+            src = meta.get("source")
             jobs_in.append({"sequence": p.stem, "detections_path": str(p), "n_frames": int(meta.get("n_frames", 0)),
-                            "centre": c, "inputs": {"detections": digest_file(p), "camera": cam_digest}})
+                            "centre": c, "frames_dir": str(src) if isinstance(src, str) else None,
+                            "inputs": {"detections": digest_file(p), "camera": cam_digest}})
     section_dict = dataclasses.asdict(sec)
     cdig = digest_obj(section_dict)
     man = ws.manifest()
-    result: dict[str, Any] = {"done": [], "skipped": [], "failed": {}, "results": {}}
+    result: dict[str, Any] = {"done": [], "skipped": [], "failed": dict(pre_failed), "results": {},
+                              "overlays": {}}
     todo = []
     for j in jobs_in:
         seq = j["sequence"]
@@ -233,10 +656,12 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
             except Exception as exc:  # noqa: BLE001 - reported per sequence
                 finish(j, err=describe(exc))
     if overlay:
-        log.warning("track: --overlay is not implemented yet; no video written")
+        _overlays(ws, camera, cam_digest, [j for j in jobs_in if j["sequence"] in set(result["done"])
+                                           | set(result["skipped"])], sources, force, result)
     if result["failed"]:
         lines = "; ".join(f"{k}: {v}" for k, v in sorted(result["failed"].items()))
-        raise BatchError(f"track: {len(result['failed'])} of {len(jobs_in)} sequence(s) failed ({lines})",
+        n_all = len({j["sequence"] for j in jobs_in} | set(result["failed"]))
+        raise BatchError(f"track: {len(result['failed'])} of {n_all} sequence(s) failed ({lines})",
                          result["failed"])
     return result
 
