@@ -25,6 +25,9 @@ def main(argv=None):
     a = ap.parse_args(argv)
     from omnitrack.camera import MeiCamera
     from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, calibrate_corners, synthetic
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    cfg = CalibrateConfig()
 
     true = MeiCamera(xi=1.1, fx=280.0, fy=279.0, k1=0.05, k2=0.01, image_size=(1024, 768), centre=(515.3, 384.7),
                      annulus=(60, 370))
@@ -32,8 +35,8 @@ def main(argv=None):
     cs, _ = synthetic.board_views(true, a.boards, (9, 6), 30.0, 0.2, np.random.default_rng(a.seed),
                                   distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
     rows = []
-    for name, fn in (("mei", lambda: fit_mei(cs)), ("scaramuzza", lambda: fit_scaramuzza(cs)),
-                     ("auto (both + leave-one-view-out)", lambda: calibrate_corners(cs, "auto")[0])):
+    for name, fn in (("mei", lambda: fit_mei(cs, cfg, cfg.fit_skew)), ("scaramuzza", lambda: fit_scaramuzza(cs, cfg)),
+                     ("auto (mei, mei+skew, scaramuzza + leave-one-view-out)", lambda: calibrate_corners(cs, cfg)[0])):
         t = time.perf_counter()
         fit = fn()
         dt = time.perf_counter() - t

@@ -1,7 +1,9 @@
 """Every figure of issue #4's "Must show", printed as tables (markdown).
 
-    python scripts/calibration_figures.py [--data ../shared/data] [--out bench-results/calibration_figures.md]
+    python scripts/calibration_figures.py [--data ../shared/data] [--out bench-results/calibration.md]
     [--skip-detection]
+
+Settings: the ``calibrate`` config section's defaults (``CalibrateConfig()``), except where a row says otherwise.
 """
 
 from __future__ import annotations
@@ -21,19 +23,23 @@ import numpy as np  # noqa: E402
 ANCHORS = {"VMRImage": (0.326, 0.347), "Fisheye1_": (0.379, 0.401), "Fisheye2_": (0.094, 0.116)}
 SETS = {"VMRImage": ("ocamcalib/images/VMRImage", (6, 7), 30.0), "Fisheye1_": ("ocamcalib/images/Fisheye1_", (6, 8), 32.5),
         "Fisheye2_": ("ocamcalib/images/Fisheye2_748", (6, 8), 117.0),
-        "mei-paracatadioptric": ("mei-paracatadioptric/images_png", (6, 8), 42.0)}
+        "mei-paracatadioptric": ("mei-paracatadioptric/images_png", (6, 8), 42.0),
+        # 9x6 inner corners (the board of omni_calib_data_opencv_contrib.xml, 0.2-unit squares); 10x7 finds nothing
+        "opencv-omnidir images": ("opencv-omnidir/images", (9, 6), 0.2)}
 
 
-def fits_for(cs, loss="soft_l1"):
+def fits_for(cs, heldout=False):
     from omnitrack.camera.calibrate import bundle, fit_mei, fit_scaramuzza, scaramuzza_fit
+    from omnitrack.config.calibrate import CalibrateConfig
 
+    cfg = CalibrateConfig()
     out = {}
     t = time.perf_counter()
-    out["mei"] = fit_mei(cs, loss)
-    out["mei+skew"] = fit_mei(cs, loss, fit_skew=True)
-    out["scaramuzza"] = fit_scaramuzza(cs, loss)
+    out["mei"] = fit_mei(cs, cfg, False, heldout=heldout)
+    out["mei+skew"] = fit_mei(cs, cfg, True, heldout=heldout)
+    out["scaramuzza"] = fit_scaramuzza(cs, cfg, heldout=heldout)
     data = bundle.Data.from_views(cs.views)
-    m4, s4 = scaramuzza_fit.fit_degree(data, cs.image_size, 4, loss)
+    m4, s4 = scaramuzza_fit.fit_degree(data, cs.image_size, 4, bundle.Robust.from_config(cfg))
     out["_scaramuzza_deg4_rms"] = s4.rms
     out["_time"] = time.perf_counter() - t
     return out
@@ -45,18 +51,22 @@ def reference_table(D: Path, lines: list[str]):
     d = json.loads((D / "ocamcalib/reference/CalibData_ALL2.json").read_text())
     lines += ["## OCamCalib sub-pixel corners (CalibData_ALL2.json) — Euclidean RMS px", "",
               "| set | views | mei (s=0) | mei (skew free) | scaramuzza (degree by CV) | scaramuzza deg 4 | best | "
-              "anchor one / each | one ok | each ok |", "|---|---|---|---|---|---|---|---|---|---|"]
+              "anchor one / each | one ok | each ok | LOVO held-out mei / mei+skew / scaramuzza | auto picks |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for rec in d["calibrations"]:
         name = rec["calib_name"]
         cs = C.from_ocamcalib_record(rec)
-        f = fits_for(cs)
+        f = fits_for(cs, heldout=True)
         best = min(f["mei"].rms, f["mei+skew"].rms, f["scaramuzza"].rms)
+        ho = {k: f[k].heldout_rms for k in ("mei", "mei+skew", "scaramuzza")}
+        pick = min(ho, key=ho.get)
         one, each = ANCHORS[name]
         each_ok = max(f["mei"].rms, f["scaramuzza"].rms) <= each + 5e-4
         lines.append(f"| {name} | {len(cs.views)} | {f['mei'].rms:.4f} (ξ {f['mei'].camera.xi:.3f}) | "
                      f"{f['mei+skew'].rms:.4f} | {f['scaramuzza'].rms:.4f} (N={f['scaramuzza'].extra['degree']}) | "
                      f"{f['_scaramuzza_deg4_rms']:.4f} | {best:.4f} | {one} / {each} | "
-                     f"{'yes' if best <= one + 5e-4 else 'no'} | {'yes' if each_ok else 'no'} |")
+                     f"{'yes' if best <= one + 5e-4 else 'no'} | {'yes' if each_ok else 'no'} | "
+                     f"{ho['mei']:.4f} / {ho['mei+skew']:.4f} / {ho['scaramuzza']:.4f} | {pick} |")
         print(lines[-1], flush=True)
     lines.append("")
 
@@ -65,8 +75,8 @@ def detection_table(D: Path, lines: list[str]):
     from omnitrack.camera.calibrate import corners as C
 
     lines += ["## Own corner detection on the raw images", "",
-              "| set | images | views found | detectors | mei RMS (ξ) | scaramuzza RMS (N) | detect s | fit s |",
-              "|---|---|---|---|---|---|---|---|"]
+              "| set | images | views found | detectors | mei RMS (ξ) | mei+skew RMS | scaramuzza RMS (N) | detect s | "
+              "fit s |", "|---|---|---|---|---|---|---|---|---|"]
     for name, (rel, pat, sq) in SETS.items():
         files = C.list_images(D / rel)
         t = time.perf_counter()
@@ -77,17 +87,17 @@ def detection_table(D: Path, lines: list[str]):
             meth[v] = meth.get(v, 0) + 1
         if len(cs.views) >= 3:
             f = fits_for(cs)
-            row = (f"{f['mei'].rms:.4f} ({f['mei'].camera.xi:.3f}) | {f['scaramuzza'].rms:.4f} "
-                   f"({f['scaramuzza'].extra['degree']}) | {td:.1f} | {f['_time']:.1f}")
+            row = (f"{f['mei'].rms:.4f} ({f['mei'].camera.xi:.3f}) | {f['mei+skew'].rms:.4f} | "
+                   f"{f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) | {td:.1f} | {f['_time']:.1f}")
         else:
-            row = f"– | – | {td:.1f} | –"
+            row = f"– | – | – | {td:.1f} | –"
         lines.append(f"| {name} | {len(files)} | {len(cs.views)} | {meth} | {row} |")
         print(lines[-1], flush=True)
     for fn in ("omni_calib_data_opencv_contrib.xml", "omni_calib_data_lai_repo.xml"):
         cs = C.from_opencv_points(D / "opencv-omnidir/points" / fn)
         f = fits_for(cs)
         lines.append(f"| opencv-omnidir {fn} (point file) | – | {len(cs.views)} | – | {f['mei'].rms:.4f} "
-                     f"({f['mei'].camera.xi:.3f}) | {f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) "
+                     f"({f['mei'].camera.xi:.3f}) | {f['mei+skew'].rms:.4f} | {f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) "
                      f"| – | {f['_time']:.1f} |")
         print(lines[-1], flush=True)
     lines.append("")
@@ -96,6 +106,9 @@ def detection_table(D: Path, lines: list[str]):
 def synthetic_table(lines: list[str]):
     from omnitrack.camera import MeiCamera
     from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, synthetic
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    cfg = CalibrateConfig()
 
     true = MeiCamera(xi=1.1, fx=280.0, fy=279.0, k1=0.05, k2=0.01, image_size=(1024, 768), centre=(515.3, 384.7),
                      annulus=(60, 370))
@@ -106,7 +119,7 @@ def synthetic_table(lines: list[str]):
     for seed in (0, 1, 2):
         cs, _ = synthetic.board_views(true, 20, (9, 6), 30.0, 0.2, np.random.default_rng(seed),
                                       distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
-        for fn in (fit_mei, fit_scaramuzza):
+        for fn in (lambda c: fit_mei(c, cfg, False), lambda c: fit_scaramuzza(c, cfg)):
             f = fn(cs)
             m = f.solution.residuals.size
             floor = 0.2 * math.sqrt(2) * math.sqrt((m - f.solution.jac.shape[1]) / m)
@@ -152,7 +165,7 @@ def rim_table(D: Path, lines: list[str]):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
-    ap.add_argument("--out", type=Path, default=Path("bench-results/calibration_figures.md"))
+    ap.add_argument("--out", type=Path, default=Path("bench-results/calibration.md"))
     ap.add_argument("--skip-detection", action="store_true")
     a = ap.parse_args(argv)
     lines = ["# omnitrack calibrate — issue #4 figures", ""]

@@ -72,9 +72,7 @@ def run(ws: Workspace, cfg, images=None, corners=None, output=None, progress: bo
         failed = "; ".join(f"{k}: {v}" for k, v in list(cs.failed.items())[:3])
         raise InputDataError(f"only {len(cs.views)} usable board view(s) in {source}; calibration needs at least 3"
                              + (f" (failed: {failed})" if failed else ""))
-    fit_skew = bool(getattr(cfg, "fit_skew", False))
-    chosen, fits = calibrate_corners(cs, cfg.model, cfg.robust_loss, fit_skew=fit_skew, mount=cfg.mount,
-                                     height_m=cfg.height_m)
+    chosen, fits = calibrate_corners(cs, cfg)
     rep = R.build_report(chosen, fits, cs.failed, cs.image_size, source, cfg.robust_loss, cs.method)
     cam = chosen.camera.replace(calibration={"source": "omnitrack calibrate", "model_selection": rep["selection"],
                                              "rms_px": chosen.rms, "n_views": len(chosen.views),

@@ -9,7 +9,11 @@ import pytest
 
 from omnitrack.camera import MeiCamera, ScaramuzzaCamera, load
 from omnitrack.camera.calibrate import bundle, corners as C, fit_mei, mei_fit, rim, scaramuzza_fit, synthetic
+from omnitrack.config.calibrate import CalibrateConfig
 from omnitrack.errors import ArtefactError, InputDataError, UsageError
+
+CFG = CalibrateConfig()  # the config defaults (soft_l1, 1 px scale, 5 sigmas / 2 px outliers, degrees 3..5)
+LINEAR = bundle.Robust("linear", 1.0, 5.0, 2.0)
 
 
 def _points(rng, n=200):
@@ -120,7 +124,7 @@ def _floor(fit):
 
 def test_mei_synthetic_truth():
     true, cs = _synthetic(20, 2)
-    fit = fit_mei(cs, loss="soft_l1")
+    fit = fit_mei(cs, CFG, False)
     assert abs(fit.rms / _floor(fit) - 1) < 0.10
     mx, rms = synthetic.ray_error_deg(true, fit.camera)
     assert rms < 0.05 and mx < 0.1
@@ -129,7 +133,7 @@ def test_mei_synthetic_truth():
 def test_scaramuzza_synthetic_truth():
     true, cs = _synthetic(20, 2)
     data = bundle.Data.from_views(cs.views)
-    model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, loss="linear", degrees=(3, 4), n_folds=3)
+    model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, LINEAR, (3, 4), 3)
     assert set(cv) == {3, 4}
     cam = scaramuzza_fit.to_camera(model, sol, cs.image_size)
     m = sol.residuals.size
@@ -145,12 +149,12 @@ def test_vmrimage_reference_corners_beat_anchors(shared_data):
     rec = next(r for r in d["calibrations"] if r["calib_name"] == "VMRImage")
     cs = C.from_ocamcalib_record(rec)
     assert len(cs.views) == 10 and cs.image_size == (1024, 768)
-    mei = fit_mei(cs, loss="soft_l1")
+    mei = fit_mei(cs, CFG, False)
     assert mei.rms <= 0.347 and mei.camera.xi > 0.9
-    mei_s = fit_mei(cs, loss="linear", fit_skew=True)
+    mei_s = fit_mei(cs, CalibrateConfig(robust_loss="linear"), True)
     assert mei_s.rms <= 0.3262
     data = bundle.Data.from_views(cs.views)
-    model, sol = scaramuzza_fit.fit_degree(data, cs.image_size, 4, "linear")
+    model, sol = scaramuzza_fit.fit_degree(data, cs.image_size, 4, None)
     assert sol.rms <= 0.3474
     cam = scaramuzza_fit.to_camera(model, sol, cs.image_size)
     # the reference centre (col 515.39, row 382.28 0-based): same camera, within a few px
@@ -204,8 +208,7 @@ def test_stage_errors(tmp_path):
         stage.run(ws, _stage_cfg(model="mei"), corners=tmp_path / "two.json", progress=False)
 
 
-def test_detects_rendered_board():
-    """A board drawn through a distorting camera is found with sub-pixel accuracy."""
+def _rendered_board():
     import cv2
 
     cam = MeiCamera(xi=1.0, fx=200, fy=200, image_size=(640, 480), centre=(320, 240))
@@ -223,12 +226,34 @@ def test_detects_rendered_board():
     inside = (Xb[:, 0] > -1) & (Xb[:, 0] < 8) & (Xb[:, 1] > -1) & (Xb[:, 1] < 6) & (lam > 0)
     img = np.where(inside, np.where(par > 0, 230, 25), 128).reshape(480, 640).astype(np.uint8)
     img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    return img, cam.project(obj @ R.T + t)
+
+
+def test_detects_rendered_board():
+    """A board drawn through a distorting camera is found with sub-pixel accuracy."""
+    img, truth = _rendered_board()
     pts, how = C.detect_corners(img, (8, 6))
     assert pts is not None, how
-    truth = cam.project(obj @ R.T + t)
     # the detector may start from either end of the board: compare as sets
     d = np.min(np.linalg.norm(pts[:, None] - truth[None], axis=2), axis=1)
     assert np.max(d) < 0.5
+
+
+def test_corner_check_repairs_an_edge_corner():
+    """A corner pushed onto a square's edge (as the detectors do on strongly distorted boards) fails the 180°
+    symmetry test and is moved back to the X-junction; exact corners pass untouched."""
+    img, truth = _rendered_board()
+    pts = C._refine(img, truth, (8, 6))
+    sym = C.corner_symmetry(img, pts, C._subpix_window(pts, (8, 6)))
+    assert np.all(sym > C.MIN_SYMMETRY)
+    bad = pts.copy()
+    i = 20
+    step = pts[i + 1] - pts[i]
+    bad[i] = pts[i] + 0.3 * step  # a third of the way along the edge to the next corner
+    assert C.corner_symmetry(img, bad[i:i + 1], C._subpix_window(pts, (8, 6)))[0] < C.MIN_SYMMETRY
+    fixed = C.check_corners(img, bad, (8, 6))
+    assert np.linalg.norm(fixed[i] - pts[i]) < 0.3
+    assert np.allclose(np.delete(fixed, i, 0), np.delete(pts, i, 0))
 
 
 def test_rim_synthetic_and_real(shared_data):
@@ -247,3 +272,15 @@ def test_rim_synthetic_and_real(shared_data):
     assert math.hypot(det["centre"][0] - 515.39, det["centre"][1] - 382.28) < 5.0
     ref = rim.profile_radius(img, (515.39, 382.28), 0.3 * det["r_max"], 1.2 * det["r_max"])
     assert abs(det["r_max"] - ref) / ref < 0.02
+
+
+def test_own_corners_match_ocamcalib_on_fisheye1_view5(shared_data):
+    """Fisheye1_5: SB puts one corner 17 px off on a square's edge; after the corner check every corner is within
+    0.2 px of the toolbox's sub-pixel corner."""
+    d = json.loads((shared_data / "ocamcalib/reference/CalibData_ALL2.json").read_text())
+    rec = next(r for r in d["calibrations"] if r["calib_name"] == "Fisheye1_")
+    ref = next(v for v in C.from_ocamcalib_record(rec).views if v.image == "Fisheye1_5.jpg")
+    pts, how = C.detect_corners(C.read_grey(shared_data / "ocamcalib/images/Fisheye1_/Fisheye1_5.jpg"), (6, 8))
+    assert pts is not None and np.all(np.isfinite(pts)), how
+    dist = np.min(np.linalg.norm(ref.image_points[:, None] - pts[None], axis=2), axis=1)
+    assert np.max(dist) < 0.2

@@ -78,30 +78,33 @@ def _limit_threads():
         return contextlib.nullcontext()
 
 
-def fit_mei(cs: CornerSet, loss: str = "soft_l1", fit_skew: bool = False, mount="ceiling", height_m=None,
-            heldout: bool = False) -> FitResult:
+def fit_mei(cs: CornerSet, cfg, fit_skew: bool, heldout: bool = False) -> FitResult:
+    """Mei fit of ``cs`` with the ``calibrate`` config section ``cfg`` (robust settings, mount, height); the skew is
+    free when ``fit_skew``. ``heldout`` adds leave-one-view-out errors."""
     from . import bundle, mei_fit
 
     data = Data.from_views(cs.views)
     with _limit_threads():
-        sol = mei_fit.fit(data, cs.image_size, loss=loss, fit_skew=fit_skew)
+        sol = mei_fit.fit(data, cs.image_size, bundle.Robust.from_config(cfg), bool(fit_skew))
         ho = bundle.heldout(mei_fit.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
             if heldout else (None, None)
-    cam = mei_fit.to_camera(sol, cs.image_size, mount=mount, height_m=height_m)
+    cam = mei_fit.to_camera(sol, cs.image_size, mount=cfg.mount, height_m=cfg.height_m)
     return FitResult("mei", cam, sol, data, list(cs.views), list(mei_fit.NAMES), sol.intr.copy(), sol.intr_std(),
                      ho[0], ho[1], {"fit_skew": bool(fit_skew)})
 
 
-def fit_scaramuzza(cs: CornerSet, loss: str = "soft_l1", mount="ceiling", height_m=None,
-                   heldout: bool = False) -> FitResult:
+def fit_scaramuzza(cs: CornerSet, cfg, heldout: bool = False) -> FitResult:
+    """Scaramuzza fit of ``cs`` with the ``calibrate`` config section ``cfg`` (robust settings, candidate
+    ``degrees``, ``cv_folds``); ``heldout`` adds leave-one-view-out errors."""
     from . import bundle, scaramuzza_fit
 
     data = Data.from_views(cs.views)
     with _limit_threads():
-        model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, loss=loss)
+        model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, bundle.Robust.from_config(cfg),
+                                            tuple(int(d) for d in cfg.degrees), int(cfg.cv_folds))
         ho = bundle.heldout(model.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
             if heldout else (None, None)
-    cam = scaramuzza_fit.to_camera(model, sol, cs.image_size, mount=mount, height_m=height_m)
+    cam = scaramuzza_fit.to_camera(model, sol, cs.image_size, mount=cfg.mount, height_m=cfg.height_m)
     names = ["cx", "cy", "c", "d", "e"] + [f"a{k}" for k in model.powers]
     # report the polynomial in pixels: a_k = b_k S^(1-k), so std scales the same way
     scale = np.ones(len(sol.intr))
@@ -112,11 +115,13 @@ def fit_scaramuzza(cs: CornerSet, loss: str = "soft_l1", mount="ceiling", height
                                     "degree_validation_rms_px": {str(k): v for k, v in cv.items()}})
 
 
-def calibrate_corners(cs: CornerSet, model: str = "auto", loss: str = "soft_l1", fit_skew: bool = False,
-                      mount: str = "ceiling", height_m=None) -> tuple[FitResult, dict[str, FitResult]]:
-    """Calibrate from detected corners → (the chosen fit, every fit made by name).
+def calibrate_corners(cs: CornerSet, cfg) -> tuple[FitResult, dict[str, FitResult]]:
+    """Calibrate from detected corners with the ``calibrate`` config section ``cfg`` → (the chosen fit, every fit
+    made by name).
 
-    ``model = "auto"`` fits both models with leave-one-view-out errors and keeps the lower held-out RMS.
+    ``cfg.model = "mei"`` fits Mei (skew free iff ``cfg.fit_skew``), ``"scaramuzza"`` the polynomial model;
+    ``"auto"`` fits Mei with s = 0, Mei with the skew free and Scaramuzza, each with leave-one-view-out errors,
+    and keeps the lowest held-out RMS (so the skew is only kept when it generalises to unseen views).
     """
     if len(cs.views) < MIN_VIEWS:
         raise InputDataError(f"only {len(cs.views)} usable board view(s); calibration needs at least {MIN_VIEWS} — "
@@ -124,15 +129,17 @@ def calibrate_corners(cs: CornerSet, model: str = "auto", loss: str = "soft_l1",
     for v in cs.views:
         if len(v.image_points) < 6:
             raise InputDataError(f"view {v.image} has {len(v.image_points)} corners; a view needs at least 6")
+    model = cfg.model
     if model == "mei":
-        r = fit_mei(cs, loss, fit_skew, mount, height_m)
+        r = fit_mei(cs, cfg, cfg.fit_skew)
         return r, {"mei": r}
     if model == "scaramuzza":
-        r = fit_scaramuzza(cs, loss, mount, height_m)
+        r = fit_scaramuzza(cs, cfg)
         return r, {"scaramuzza": r}
     if model == "auto":
-        fits = {"mei": fit_mei(cs, loss, fit_skew, mount, height_m, heldout=True),
-                "scaramuzza": fit_scaramuzza(cs, loss, mount, height_m, heldout=True)}
+        fits = {"mei": fit_mei(cs, cfg, False, heldout=True),
+                "mei+skew": fit_mei(cs, cfg, True, heldout=True),
+                "scaramuzza": fit_scaramuzza(cs, cfg, heldout=True)}
         best = min(fits.values(), key=lambda f: (f.heldout_rms if np.isfinite(f.heldout_rms) else np.inf))
         return best, fits
     raise UsageError(f"--model {model!r} is not a board model; use mei, scaramuzza or auto (annulus needs frames)")

@@ -8,11 +8,12 @@ Jacobian costs ``2 (n_intrinsics + 6)`` residual evaluations whatever the number
 matrix (a few thousand rows × ~10 + 6V columns) handed to MINPACK's Levenberg–Marquardt (``method="lm"``), which
 solves each step exactly; scipy's ``jac_sparsity`` would instead force the inexact LSMR trust-region solver.
 
-Passes: (1) robust loss (``soft_l1``/``huber``/``cauchy``, scale ``ROBUST_SCALE_PX``, solved by iteratively
-reweighted Levenberg–Marquardt) so a few bad corners do not
-bend the model; (2) points whose residual exceeds ``max(OUTLIER_MIN_PX, OUTLIER_SIGMAS · 1.4826 · MAD)`` are set
-aside and the inliers are polished by plain least squares (Levenberg–Marquardt), which is what the reprojection RMS
-measures. With ``loss = "linear"`` pass 1 is skipped.
+Passes (settings in :class:`Robust`, from the ``calibrate`` config section): (1) robust loss
+(``soft_l1``/``huber``/``cauchy``, scale ``robust_scale_px``, solved by iteratively reweighted Levenberg–Marquardt)
+so a few bad corners do not bend the model; (2) points whose residual exceeds
+``max(outlier_min_px, outlier_sigmas · 1.4826 · median)`` are set aside and the inliers are polished by plain least
+squares (Levenberg–Marquardt), which is what the reprojection RMS measures. With ``loss = "linear"`` (or no
+``Robust`` at all) pass 1 and the outlier step are skipped.
 """
 
 from __future__ import annotations
@@ -22,10 +23,21 @@ from typing import Callable
 
 import numpy as np
 
-ROBUST_SCALE_PX = 1.0  # residual scale (px) of the robust loss in pass 1
-OUTLIER_SIGMAS = 5.0  # residuals beyond this many robust sigmas are outliers in pass 2 ...
-OUTLIER_MIN_PX = 2.0  # ... but never below this many pixels
-IRLS_ROUNDS = 3  # reweighting rounds of the robust pass
+IRLS_ROUNDS = 3  # reweighting rounds of the robust pass (an algorithm constant, not a user knob)
+
+
+@dataclass(frozen=True)
+class Robust:
+    """Robust-pass settings of :func:`adjust` (the fields of the ``calibrate`` config section of the same names)."""
+
+    loss: str  # linear | soft_l1 | huber | cauchy
+    scale_px: float  # residual scale of the robust loss
+    outlier_sigmas: float  # outliers lie beyond this many robust sigmas ...
+    outlier_min_px: float  # ... and above this many pixels
+
+    @classmethod
+    def from_config(cls, cfg) -> "Robust":
+        return cls(cfg.robust_loss, float(cfg.robust_scale_px), float(cfg.outlier_sigmas), float(cfg.outlier_min_px))
 
 
 def _rho_prime(loss: str, z: np.ndarray) -> np.ndarray:
@@ -177,11 +189,10 @@ def _grouped_jac(fun, x, n_intr_free, n_views, f0=None):
     return J
 
 
-def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, free=None, loss: str = "linear",
+def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, free, robust: Robust | None,
            fit_poses: bool = True, max_nfev: int = 200) -> Solution:
-    """Bundle-adjust ``intr0`` (entries where ``free``) and all ``poses0`` on ``data``; see the module docstring.
-
-    """
+    """Bundle-adjust ``intr0`` (entries where ``free``; None = all) and all ``poses0`` on ``data``; see the module
+    docstring. ``robust = None`` is plain least squares on every point."""
     from scipy.optimize import least_squares
 
     intr0 = np.asarray(intr0, dtype=np.float64)
@@ -210,14 +221,15 @@ def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, 
     nfev = 0
     inl = np.ones(len(data.obs), bool)
     x = x0
-    if loss != "linear":
+    if robust is not None and robust.loss != "linear":
+        loss = robust.loss
         # robust pass by iteratively reweighted least squares: the weights are the robust loss's ρ'(z) at the
         # point's Euclidean error (z = (e / scale)²), so each point keeps its two residuals together
         fun = make(data)
         jac = lambda x_: _grouped_jac(fun, x_, nf, nv)  # noqa: E731
         for _ in range(IRLS_ROUNDS):
             r = fun(x).reshape(-1, 2)
-            z = np.sum(r * r, axis=1) / ROBUST_SCALE_PX ** 2
+            z = np.sum(r * r, axis=1) / robust.scale_px ** 2
             wr = np.repeat(np.sqrt(_rho_prime(loss, z)), 2)
             res = least_squares(lambda x_: fun(x_) * wr, x, jac=lambda x_: jac(x_) * wr[:, None], method="lm",
                                 x_scale="jac", max_nfev=max_nfev, ftol=1e-8, xtol=1e-8)
@@ -225,7 +237,7 @@ def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, 
             x = res.x
         r = fun(x).reshape(-1, 2)
         e = np.hypot(r[:, 0], r[:, 1])
-        thr = max(OUTLIER_MIN_PX, OUTLIER_SIGMAS * 1.4826 * float(np.median(e)))
+        thr = max(robust.outlier_min_px, robust.outlier_sigmas * 1.4826 * float(np.median(e)))
         inl = e <= thr
         # never drop a whole view: keep at least its best half
         for v in range(data.n_views):
@@ -248,7 +260,7 @@ def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, 
 
 def fit_pose(project: Project, intr: np.ndarray, pose0: np.ndarray, data: Data) -> tuple[np.ndarray, np.ndarray]:
     """Only the pose of a single-view ``data`` (intrinsics fixed, plain least squares) → (pose (6,), residuals)."""
-    sol = adjust(project, intr, pose0.reshape(1, 6), data, free=np.zeros(len(intr), bool), loss="linear")
+    sol = adjust(project, intr, pose0.reshape(1, 6), data, free=np.zeros(len(intr), bool), robust=None)
     return sol.poses[0], sol.residuals
 
 
@@ -303,7 +315,7 @@ def heldout(project: Project, sol: Solution, data: Data, folds: list[list[int]])
             continue
         inl_keep = sol.inliers[np.isin(data.view, keep)]
         d_keep = data.subset(keep).point_subset(inl_keep)
-        s_keep = adjust(project, sol.intr, sol.poses[keep], d_keep, free=sol.free, loss="linear")
+        s_keep = adjust(project, sol.intr, sol.poses[keep], d_keep, free=sol.free, robust=None)
         for v in hold:
             d1 = data.subset([v])
             _, r = fit_pose(project, s_keep.intr, sol.poses[v], d1)

@@ -13,14 +13,25 @@ Detection (:func:`detect_corners`) tries, in order, until one succeeds:
 1. ``cv2.findChessboardCornersSB`` (sector-based, sub-pixel by construction) on the grey image with
    ``NORMALIZE_IMAGE | EXHAUSTIVE | ACCURACY``;
 2. the same on a contrast-normalised (CLAHE) image;
-3. the same on an image upscaled ×2 (small, heavily compressed squares near a mirror rim);
-4. ``cv2.findChessboardCorners`` (adaptive threshold, quad filter) followed by ``cornerSubPix`` with a window
-   sized from the local square spacing (a fixed 11×11 window straddles several squares near the rim of an omni
-   image and drags corners).
+3. ``cv2.findChessboardCorners`` (adaptive threshold, quad filter; fast, ~20 ms) followed by ``cornerSubPix``
+   with a window sized from the local square spacing (a fixed 11×11 window straddles several squares near the
+   rim of an omni image and drags corners);
+4. SB on an image upscaled ×2 (small, heavily compressed squares near a mirror rim) — only for images of at most
+   ``UPSCALE_MAX_PIXELS`` (it costs 3–5 s per failed image of ~1 MP, and larger images do not need it).
 
 Every accepted detection is refined by ``cornerSubPix`` with that adaptive window and checked for a sane grid
 (no duplicate corners, no fold); a failure records the reason.
+
+Corner check: both detectors occasionally put one corner of a strongly distorted board on a square's edge,
+10–20 px from the true X-junction (seen on OCamCalib's Fisheye1_ set). An X-junction is point-symmetric — the
+patch around it correlates with its own 180° rotation (≈ +1; an edge gives ≈ −1), and this survives the local
+affine distortion of the board. A corner whose symmetry score is below ``MIN_SYMMETRY`` is searched for again
+around its position (the best-scoring point within ``0.45`` of the local square spacing, then ``cornerSubPix``);
+if it still fails, or lands on another corner, it is dropped from the view (the view keeps its other corners;
+the object points stay paired). A view losing more than ``MAX_DROPPED_FRACTION`` of its corners is rejected as an
+inconsistent grid.
 """
+
 
 from __future__ import annotations
 
@@ -35,6 +46,9 @@ from ...errors import ArtefactError, InputDataError
 from ...workspace import header, read_json, write_json
 
 FORMAT = "omnitrack-corners"
+UPSCALE_MAX_PIXELS = 1_000_000  # the ×2 upscaled SB attempt only runs on images up to this many pixels
+MIN_SYMMETRY = 0.8  # a corner patch must correlate at least this well with its 180° rotation
+MAX_DROPPED_FRACTION = 0.1  # a view that loses more corners than this to the corner check is rejected
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 
@@ -183,10 +197,85 @@ def _grid_ok(pts: np.ndarray, pattern) -> str | None:
     return None
 
 
+def corner_symmetry(grey: np.ndarray, pts: np.ndarray, half: int) -> np.ndarray:
+    """Correlation of each corner's (2·half+1)² patch with its own 180° rotation (X-junctions ≈ +1, edges ≈ −1,
+    flat patches 0)."""
+    import cv2
+
+    k = np.arange(-half, half + 1, dtype=np.float32)
+    dx, dy = np.meshgrid(k, k)
+    img = grey.astype(np.float32)
+    out = np.full(len(pts), -1.0)
+    for i, (x, y) in enumerate(np.asarray(pts, dtype=np.float64)):
+        if not (np.isfinite(x) and np.isfinite(y)):
+            continue
+        P = cv2.remap(img, dx + np.float32(x), dy + np.float32(y), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        a = P - P.mean()
+        b = a[::-1, ::-1]
+        den = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+        out[i] = float(np.sum(a * b) / den) if den > 1e-9 else 0.0
+    return out
+
+
+def _local_spacing(pts: np.ndarray, pattern) -> np.ndarray:
+    """Per corner: the smallest distance to a 4-connected grid neighbour."""
+    cols, rows = pattern
+    g = pts.reshape(rows, cols, 2)
+    sp = np.full((rows, cols), np.inf)
+    if cols > 1:
+        dh = np.linalg.norm(np.diff(g, axis=1), axis=2)
+        sp[:, 1:] = np.minimum(sp[:, 1:], dh)
+        sp[:, :-1] = np.minimum(sp[:, :-1], dh)
+    if rows > 1:
+        dv = np.linalg.norm(np.diff(g, axis=0), axis=2)
+        sp[1:] = np.minimum(sp[1:], dv)
+        sp[:-1] = np.minimum(sp[:-1], dv)
+    return sp.ravel()
+
+
+def check_corners(grey: np.ndarray, pts: np.ndarray, pattern) -> np.ndarray:
+    """The corner check of the module docstring: returns the points with repaired corners moved and unrepairable
+    ones set to NaN."""
+    import cv2
+
+    pts = np.asarray(pts, dtype=np.float64).copy()
+    win = _subpix_window(pts, pattern)
+    score = corner_symmetry(grey, pts, win)
+    bad = np.flatnonzero(score < MIN_SYMMETRY)
+    if not len(bad):
+        return pts
+    spacing = _local_spacing(pts, pattern)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 60, 1e-4)
+    h, w = grey.shape[:2]
+    for i in bad:
+        x0, y0 = pts[i]
+        rad = max(2.0, 0.45 * float(spacing[i]))
+        step = max(1.0, rad / 12.0)
+        o = np.arange(-rad, rad + 1e-9, step)
+        gx, gy = np.meshgrid(o, o)
+        inside = gx ** 2 + gy ** 2 <= rad ** 2
+        cand = np.stack([x0 + gx[inside], y0 + gy[inside]], axis=1)
+        cand = cand[(cand[:, 0] >= win) & (cand[:, 0] < w - win) & (cand[:, 1] >= win) & (cand[:, 1] < h - win)]
+        if not len(cand):
+            pts[i] = np.nan
+            continue
+        c = cand[int(np.argmax(corner_symmetry(grey, cand, win)))]
+        c = cv2.cornerSubPix(grey, c.reshape(1, 1, 2).astype(np.float32), (win, win), (-1, -1), crit)
+        c = c.reshape(2).astype(np.float64)
+        others = np.delete(pts, i, axis=0)
+        near = np.nanmin(np.linalg.norm(others - c, axis=1)) if len(others) else np.inf
+        if corner_symmetry(grey, c[None], win)[0] >= MIN_SYMMETRY and near > 0.5 * float(spacing[i]):
+            pts[i] = c
+        else:
+            pts[i] = np.nan
+    return pts
+
+
 def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarray | None, str]:
     """Find the inner corners of a ``pattern = (cols, rows)`` board in a grey image.
 
-    Returns ``(points (cols·rows, 2) or None, method or the reason for failure)``.
+    Returns ``(points (cols·rows, 2) or None, method or the reason for failure)``; corners dropped by the corner
+    check (module docstring) are NaN rows.
     """
     import cv2
 
@@ -198,19 +287,19 @@ def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
         ok, c = cv2.findChessboardCornersSB(img, pattern, flags=sb_flags)
         return (c.reshape(-1, 2).astype(np.float64) / scale) if ok else None
 
-    attempts.append(("sb", lambda: sb(grey)))
-    attempts.append(("sb-clahe", lambda: sb(cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8)).apply(grey))))
-    if max(grey.shape) <= 2048:
-        attempts.append(("sb-x2", lambda: sb(cv2.resize(grey, None, fx=2.0, fy=2.0,
-                                                        interpolation=cv2.INTER_CUBIC), 2.0)))
-
     def classic():
         flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_FILTER_QUADS
         ok, c = cv2.findChessboardCorners(grey, pattern, flags=flags)
         return c.reshape(-1, 2).astype(np.float64) if ok else None
 
+    attempts.append(("sb", lambda: sb(grey)))
+    attempts.append(("sb-clahe", lambda: sb(cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8)).apply(grey))))
     attempts.append(("classic", classic))
+    if grey.shape[0] * grey.shape[1] <= UPSCALE_MAX_PIXELS:
+        attempts.append(("sb-x2", lambda: sb(cv2.resize(grey, None, fx=2.0, fy=2.0,
+                                                        interpolation=cv2.INTER_CUBIC), 2.0)))
     last = "no board of this pattern found"
+    n = pattern[0] * pattern[1]
     for name, fn in attempts:
         pts = fn()
         if pts is None:
@@ -227,7 +316,12 @@ def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
         if bad:
             last = bad
             continue
-        return pts, name
+        pts = check_corners(grey, pts, pattern)
+        dropped = int(np.sum(~np.all(np.isfinite(pts), axis=1)))
+        if dropped > MAX_DROPPED_FRACTION * n:
+            last = f"inconsistent grid: {dropped} of {n} corners are not checkerboard X-junctions"
+            continue
+        return pts, name + (f" ({dropped} corner(s) dropped)" if dropped else "")
     return None, last
 
 
@@ -261,7 +355,8 @@ def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: floa
         if pts is None:
             failed[p.name] = how
             continue
-        views.append(View(p.name, pts, obj))
+        keep = np.all(np.isfinite(pts), axis=1)
+        views.append(View(p.name, pts[keep], obj[keep]))
         method[p.name] = how
     return CornerSet(size or (0, 0), views, failed, method)
 

@@ -79,7 +79,7 @@ def initialise(data: Data, image_size, n_gamma: int = 40, keep: int = 2) -> list
     return [(i, p) for _, i, p in scored[:keep]]
 
 
-def fit(data: Data, image_size, loss: str = "soft_l1", fit_skew: bool = False,
+def fit(data: Data, image_size, robust: "bundle.Robust | None", fit_skew: bool,
         init: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
     """Full Mei calibration of ``data``; returns the best :class:`bundle.Solution` (intrinsics layout ``NAMES``)."""
     free = np.ones(N_INTR, bool)
@@ -94,7 +94,7 @@ def fit(data: Data, image_size, loss: str = "soft_l1", fit_skew: bool = False,
             for v in range(data.n_views):
                 d1 = data.subset([v])
                 poses0[v], _ = bundle.fit_pose(project, intr0, poses0[v], d1)
-        sol = bundle.adjust(project, intr0, poses0, data, free=free, loss=loss)
+        sol = bundle.adjust(project, intr0, poses0, data, free, robust)
         if not np.all(np.isfinite(sol.residuals)):
             continue
         if best is None or sol.rms < best.rms:

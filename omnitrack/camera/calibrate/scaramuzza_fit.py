@@ -31,7 +31,6 @@ from ...errors import InputDataError
 from . import bundle
 from .bundle import Data, Solution
 
-DEGREES = (3, 4, 5)  # candidate polynomial degrees N (OCamCalib's default is 4)
 M_OCAM = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # OCamCalib frame → omnitrack frame
 
 
@@ -217,7 +216,8 @@ def find_centre(data: Data, image_size, degree: int = 4, levels: int = 4, grid: 
     return best
 
 
-def fit_degree(data: Data, image_size, degree: int, loss: str, centre_init=None, init=None) -> tuple[Model, Solution]:
+def fit_degree(data: Data, image_size, degree: int, robust: "bundle.Robust | None", centre_init=None,
+               init=None) -> tuple[Model, Solution]:
     """Linear init at ``centre_init`` (or a fresh centre search) for ``degree``, then the full bundle adjustment."""
     w, h = image_size
     model = Model(degree, 0.5 * math.hypot(w, h))
@@ -231,7 +231,7 @@ def fit_degree(data: Data, image_size, degree: int, loss: str, centre_init=None,
             raise InputDataError(f"scaramuzza linear initialisation failed for degree {degree}; check the corners")
         pol, poses0 = lin
         intr0 = model.intr_from(centre_init, (1.0, 0.0, 0.0), pol)
-    sol = bundle.adjust(model.project, intr0, poses0, data, loss=loss)
+    sol = bundle.adjust(model.project, intr0, poses0, data, None, robust)
     return model, sol
 
 
@@ -242,15 +242,16 @@ def cv_rms(model: Model, sol: Solution, data: Data, folds: list[list[int]]) -> f
 make_folds = bundle.make_folds
 
 
-def fit(data: Data, image_size, loss: str = "soft_l1", degrees=DEGREES, n_folds: int = 3):
-    """Full Scaramuzza calibration → ``(model, solution, {degree: held-out RMS})``; the degree with the lowest
-    held-out RMS wins (the lower degree on a tie within 0.5 %)."""
+def fit(data: Data, image_size, robust: "bundle.Robust | None", degrees, n_folds: int):
+    """Full Scaramuzza calibration → ``(model, solution, {degree: held-out RMS})``; the candidate ``degrees`` are
+    scored by ``n_folds``-fold validation over views and the lowest held-out RMS wins (the lower degree on a tie
+    within 0.5 %)."""
     centre, *_ = find_centre(data, image_size, 4)
     folds = make_folds(data.n_views, n_folds)
     results = {}
     for deg in degrees:
         try:
-            model, sol = fit_degree(data, image_size, deg, loss, centre_init=centre)
+            model, sol = fit_degree(data, image_size, deg, robust, centre_init=centre)
         except InputDataError:
             continue
         if not np.all(np.isfinite(sol.residuals)):
