@@ -1,0 +1,106 @@
+"""Loading a trained detector (``models/<name>/`` or the default model shipped in the package) and building the
+per-camera detector for a method."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import ArtefactError, MissingArtefactError
+from ..workspace import digest_file, digest_obj, read_json
+from .svm import LinearModel
+
+DEFAULT_MODEL_DIR = Path(__file__).resolve().parents[1] / "data" / "default_model"
+
+
+@dataclass
+class Detector:
+    """A model folder's SVM and the spec of the features it was trained on."""
+
+    path: Path
+    model: LinearModel
+    spec_doc: dict
+    digest: str
+
+    @property
+    def method(self) -> str:
+        return self.spec_doc["method"]
+
+    @classmethod
+    def load(cls, path) -> "Detector":
+        path = Path(path)
+        svm, spec = path / "svm.npz", path / "spec.json"
+        for p in (svm, spec):
+            if not p.exists():
+                raise MissingArtefactError(f"model file {p} not found; train one with omnitrack train-svm or give "
+                                           f"--model a folder with svm.npz and spec.json")
+        doc = read_json(spec, "omnitrack-model-spec")
+        model = LinearModel.load(svm)
+        fs = doc.get("feature_spec")
+        if not isinstance(fs, dict):
+            raise ArtefactError(f"{spec}: no feature_spec; retrain the model with omnitrack train-svm")
+        want = digest_obj(fs)
+        if doc.get("spec_digest") != want or model.meta.get("spec_digest") != want:
+            raise ArtefactError(f"{path}: the model's feature spec does not match its SVM (spec digest "
+                                f"{model.meta.get('spec_digest')} vs {want}); retrain with omnitrack train-svm")
+        if int(doc.get("dim", -1)) != len(model.w):
+            raise ArtefactError(f"{path}: SVM has {len(model.w)} weights but the feature spec gives "
+                                f"{doc.get('dim')} dimensions; retrain with omnitrack train-svm")
+        if fs.get("descriptor") in ("ram-hog", "ram-haar", "ram-gradcode"):
+            from ..features.descriptors import DescriptorSpec
+
+            dim = DescriptorSpec.from_dict(fs).dim
+            if dim != len(model.w):
+                raise ArtefactError(f"{path}: feature spec {fs.get('descriptor')} "
+                                    f"{fs.get('cells_radial')}x{fs.get('cells_angular')} cells gives {dim} "
+                                    f"dimensions but the SVM has {len(model.w)}; retrain with omnitrack train-svm")
+        return cls(path, model, doc, digest_obj([digest_file(svm), digest_file(spec)]))
+
+
+def resolve_model(ws, model: str, method: str) -> Path:
+    """``detect.model``: empty → the workspace's ``models/<method>/`` if trained, else the shipped default (when
+    it is of that method); a name → ``models/<name>/``; otherwise a folder path."""
+    if model:
+        p = ws.model_dir(model)
+        if (p / "svm.npz").exists():
+            return p
+        p = Path(model)
+        if p.is_dir():
+            return p
+        raise MissingArtefactError(f"model {model!r} not found (neither {ws.model_dir(model)} nor a folder); train it "
+                                   f"with omnitrack train-svm --name {model}")
+    p = ws.model_dir(method)
+    if (p / "svm.npz").exists():
+        return p
+    if (DEFAULT_MODEL_DIR / "spec.json").exists():
+        doc = read_json(DEFAULT_MODEL_DIR / "spec.json", "omnitrack-model-spec")
+        if doc.get("method") == method:
+            return DEFAULT_MODEL_DIR
+    raise MissingArtefactError(f"no {method} model: the shipped default is ram-hog; train one with "
+                               f"omnitrack extract-features DATASET --descriptor {method} && omnitrack train-svm")
+
+
+def build(det: Detector, cam, dcfg, pending: dict):
+    """The per-camera scanner of a loaded model on camera ``cam`` with the detect config section."""
+    from ..features.descriptors import DescriptorSpec
+    from ..features.sampling import make_extractor
+    from ..features.sizes import SizeModel
+    from .scan import RamDetector
+
+    fs = DescriptorSpec.from_dict(det.spec_doc["feature_spec"])
+    sizes = SizeModel.from_camera(cam, pending["person_height_m"], pending["person_width_m"], pending["min_person_px"])
+    corr = (det.spec_doc.get("params") or {}).get("box_correction")
+    if corr:
+        sizes = sizes.scaled(corr["height"], corr["dtheta"])
+    ex = make_extractor(fs, cam, sizes, dcfg.scale_steps, dcfg.scale_step)
+    if fs.descriptor == "unwrap-hog":
+        from ..features.unwrap import UnwrapDetector
+
+        if ex.hog.getDescriptorSize() != len(det.model.w):
+            raise ArtefactError(f"{det.path}: unwrap-hog model has {len(det.model.w)} weights, the HOG window gives "
+                                f"{ex.hog.getDescriptorSize()}; retrain")
+        return UnwrapDetector(ex, det.model, scale_step=dcfg.scale_step, threshold=dcfg.threshold,
+                              nms_iou=dcfg.nms_iou)
+    return RamDetector(ex, det.model, scale_steps=dcfg.scale_steps, scale_step=dcfg.scale_step,
+                       radial_stride=dcfg.radial_stride, angular_stride=dcfg.angular_stride,
+                       threshold=dcfg.threshold, nms_iou=dcfg.nms_iou)

@@ -1,0 +1,195 @@
+"""Linear SVM training (C by cross-validation, hard-negative mining) and the Platt posterior (thesis §4.5).
+
+The model is plain arrays: ``w (D,) float32``, ``b``, Platt ``A, B`` with ``P(person | x) = 1 / (1 + exp(A·f + B))``,
+``f = w·x + b``. Saved as ``svm.npz`` (format ``omnitrack-svm``) without pickle.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import ArtefactError, InputDataError
+from ..workspace import load_npz, save_npz
+
+log = logging.getLogger("omnitrack.detect.svm")
+
+
+@dataclass
+class LinearModel:
+    w: np.ndarray
+    b: float
+    A: float
+    B: float
+    meta: dict = field(default_factory=dict)
+
+    def decision(self, X) -> np.ndarray:
+        return np.asarray(X, np.float32) @ self.w.astype(np.float32) + np.float32(self.b)
+
+    def prob(self, f) -> np.ndarray:
+        return platt_prob(f, self.A, self.B)
+
+    def save(self, path) -> Path:
+        return save_npz(path, "omnitrack-svm", self.meta, w=self.w.astype(np.float32),
+                        b=np.float64(self.b), A=np.float64(self.A), B=np.float64(self.B))
+
+    @classmethod
+    def load(cls, path) -> "LinearModel":
+        meta, arr = load_npz(path, "omnitrack-svm")
+        try:
+            return cls(arr["w"].astype(np.float32), float(arr["b"]), float(arr["A"]), float(arr["B"]), meta)
+        except KeyError as exc:
+            raise ArtefactError(f"{path}: svm.npz lacks array {exc}; retrain with train-svm") from None
+
+
+def platt_prob(f, A, B) -> np.ndarray:
+    z = A * np.asarray(f, float) + B
+    return np.where(z >= 0, np.exp(-np.abs(z)) / (1 + np.exp(-np.abs(z))), 1 / (1 + np.exp(-np.abs(z))))
+
+
+def fit_platt(f, y) -> tuple[float, float]:
+    """Platt (1999) sigmoid on held-out decision values with the regularised targets t₊ = (N₊+1)/(N₊+2),
+    t₋ = 1/(N₋+2); Newton's method with backtracking (Lin, Lin & Weng 2007)."""
+    f = np.asarray(f, float)
+    y = np.asarray(y) > 0
+    npos, nneg = int(y.sum()), int((~y).sum())
+    if npos == 0 or nneg == 0:
+        raise InputDataError(f"Platt fit needs held-out positives and negatives, got {npos} and {nneg}; "
+                             f"extract more samples")
+    t = np.where(y, (npos + 1.0) / (npos + 2.0), 1.0 / (nneg + 2.0))
+    A, B = 0.0, math.log((nneg + 1.0) / (npos + 1.0))
+
+    def loss(A, B):
+        z = f * A + B
+        return float(np.sum(np.where(z >= 0, t * z + np.log1p(np.exp(-z)), (t - 1) * z + np.log1p(np.exp(z)))))
+
+    cur = loss(A, B)
+    for _ in range(100):
+        z = f * A + B
+        p = np.where(z >= 0, np.exp(-z) / (1 + np.exp(-z)), 1 / (1 + np.exp(z)))
+        q = 1 - p
+        d2 = p * q
+        h11 = float(np.sum(f * f * d2)) + 1e-12
+        h22 = float(np.sum(d2)) + 1e-12
+        h21 = float(np.sum(f * d2))
+        d1 = t - p
+        g1 = float(np.sum(f * d1))
+        g2 = float(np.sum(d1))
+        if abs(g1) < 1e-5 and abs(g2) < 1e-5:
+            break
+        det = h11 * h22 - h21 * h21
+        dA = -(h22 * g1 - h21 * g2) / det
+        dB = -(-h21 * g1 + h11 * g2) / det
+        gd = g1 * dA + g2 * dB
+        step = 1.0
+        while step >= 1e-10:
+            nA, nB = A + step * dA, B + step * dB
+            new = loss(nA, nB)
+            if new < cur + 1e-4 * step * gd:
+                A, B, cur = nA, nB, new
+                break
+            step /= 2
+        else:
+            break
+    return float(A), float(B)
+
+
+def _fit_svc(X, y, C, seed):
+    from sklearn.svm import LinearSVC
+
+    clf = LinearSVC(C=C, class_weight="balanced", dual="auto", max_iter=5000, random_state=seed)
+    with _quiet():
+        clf.fit(X, y)
+    return clf.coef_.ravel().astype(np.float32), float(clf.intercept_[0])
+
+
+class _quiet:
+    def __enter__(self):
+        import warnings
+
+        self._w = warnings.catch_warnings()
+        self._w.__enter__()
+        from sklearn.exceptions import ConvergenceWarning
+
+        warnings.simplefilter("ignore", ConvergenceWarning)
+
+    def __exit__(self, *a):
+        self._w.__exit__(*a)
+
+
+def choose_c(X, y, c_grid, folds: int, seed: int) -> tuple[float, dict[str, float]]:
+    """C with the best mean average precision over stratified folds; returns ``(C, {C: mean AP})``."""
+    from sklearn.metrics import average_precision_score
+    from sklearn.model_selection import StratifiedKFold
+
+    skf = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
+    scores = {}
+    for C in c_grid:
+        aps = []
+        for tr, te in skf.split(X, y):
+            w, b = _fit_svc(X[tr], y[tr], C, seed)
+            aps.append(average_precision_score(y[te] > 0, X[te] @ w + b))
+        scores[repr(float(C))] = float(np.mean(aps))
+    best = max(scores, key=lambda k: (scores[k], -float(k)))
+    return float(best), scores
+
+
+def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negatives_per_round: int,
+          platt_holdout: float, seed: int, mine: Callable[[np.ndarray, float, int], np.ndarray] | None = None
+          ) -> tuple[LinearModel, dict]:
+    """Train a linear SVM. ``mine(w, b, cap)`` returns descriptors of the highest-scoring windows that overlap no
+    person in the training frames (hard negatives); it is called ``hard_negative_rounds`` times. The Platt sigmoid
+    is fitted on a stratified held-out ``platt_holdout`` share of the samples, which the SVM never sees. C is
+    chosen by cross-validation on the initial set (for the mining rounds) and again on the final training set
+    (for the final SVM); intermediate rounds reuse the current C. Returns ``(model, report)``."""
+    from sklearn.metrics import average_precision_score
+
+    X = np.asarray(X, np.float32)
+    y = np.where(np.asarray(y) > 0, 1, -1).astype(np.int8)
+    npos, nneg = int((y > 0).sum()), int((y < 0).sum())
+    if npos < cv_folds or nneg < cv_folds:
+        raise InputDataError(f"features hold {npos} positives and {nneg} negatives; need at least {cv_folds} of "
+                             f"each (train_svm.cv_folds) — extract features from a dataset with annotated people")
+    rng = np.random.default_rng(seed)
+    hold = np.zeros(len(y), bool)
+    for cls in (-1, 1):
+        idx = np.nonzero(y == cls)[0]
+        k = max(1, int(round(platt_holdout * len(idx))))
+        hold[rng.choice(idx, size=k, replace=False)] = True
+    Xtr, ytr = X[~hold], y[~hold]
+    Xho, yho = X[hold], y[hold]
+    rounds = []
+    C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed)
+    w, b = _fit_svc(Xtr, ytr, C, seed)
+    rounds.append({"round": 0, "C": C, "cv_ap": cv, "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})
+    log.info("round 0: C=%g, CV AP %s", C, cv)
+    for rnd in range(1, hard_negative_rounds + 1):
+        if mine is None:
+            break
+        Xh = np.asarray(mine(w, b, hard_negatives_per_round), np.float32).reshape(-1, X.shape[1])
+        n_hard = len(Xh)
+        if n_hard:
+            # a share of the mined windows goes to the Platt hold-out so the posterior sees hard negatives too
+            to_hold = rng.random(n_hard) < platt_holdout
+            Xho = np.concatenate([Xho, Xh[to_hold]])
+            yho = np.concatenate([yho, -np.ones(int(to_hold.sum()), np.int8)])
+            Xtr = np.concatenate([Xtr, Xh[~to_hold]])
+            ytr = np.concatenate([ytr, -np.ones(int((~to_hold).sum()), np.int8)])
+        if rnd == hard_negative_rounds:  # C by cross-validation on the final training set
+            C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed)
+        w, b = _fit_svc(Xtr, ytr, C, seed)
+        rounds.append({"round": rnd, "C": C, "cv_ap": cv, "hard_negatives": n_hard,
+                       "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})
+        log.info("round %d: %d hard negatives, C=%g, CV AP %s", rnd, n_hard, C, cv)
+    f_ho = Xho @ w + b
+    A, B = fit_platt(f_ho, yho)
+    report = {"C": C, "rounds": rounds, "cv_ap": rounds[-1]["cv_ap"][repr(float(C))],
+              "holdout_ap": float(average_precision_score(yho > 0, f_ho)),
+              "holdout": {"n_pos": int((yho > 0).sum()), "n_neg": int((yho < 0).sum())},
+              "platt": {"A": A, "B": B}}
+    return LinearModel(w, b, A, B), report

@@ -1,0 +1,231 @@
+"""Training windows: positives from annotated people (visibility ≥ a threshold, small jitter, mirrored copies,
+polarity-flipped copies where the descriptor is not provably polarity-invariant), negatives from random windows
+that overlap no person, and hard negatives mined by scanning person-free regions of the training frames.
+
+Each function is a pure function of (sequence, spec, parameters, seed), so sequences run in parallel."""
+
+from __future__ import annotations
+
+import math
+import numpy as np
+
+from ..errors import InputDataError
+from ..io.annotations import Annotations
+from ..io.frames import open_source, to_gray_float
+from .descriptors import RAM_DESCRIPTORS, DescriptorSpec, RamExtractor
+from .sizes import SizeModel
+
+TWO_PI = 2.0 * math.pi
+
+KIND_POSITIVE, KIND_JITTER, KIND_NEGATIVE, KIND_HARD = 0, 1, 2, 3
+
+
+def make_extractor(spec: DescriptorSpec, cam, sizes: SizeModel, scale_steps: int, scale_step: float):
+    if spec.descriptor in RAM_DESCRIPTORS:
+        return RamExtractor(spec, cam, sizes)
+    from .unwrap import UnwrapHog
+
+    return UnwrapHog(spec, cam, sizes, scale_steps, scale_step)
+
+
+def load_camera_and_sizes(seq: dict, ann: Annotations, p: dict):
+    from .. import camera as camera_mod
+
+    if not seq.get("camera"):
+        raise InputDataError(f"sequence {seq['name']}: the dataset names no camera.yaml; add one")
+    cam = camera_mod.load(seq["camera"])
+    if tuple(cam.image_size) != tuple(ann.image_size):
+        raise InputDataError(f"sequence {seq['name']}: camera {seq['camera']} is {cam.image_size[0]}x"
+                             f"{cam.image_size[1]} but the annotations are {ann.image_size[0]}x{ann.image_size[1]}; "
+                             f"use the camera of this sequence")
+    boxes = ann.to_array()
+    boxes = boxes[boxes[:, 6] >= p["min_visibility"]][:, 2:6] if len(boxes) else np.zeros((0, 4))
+    sizes, cam = SizeModel.for_training(cam, boxes, p["person_height_m"], p["person_width_m"],
+                                           p["min_person_px"])
+    corr = p.get("box_correction")
+    if corr:
+        sizes = sizes.scaled(corr["height"], corr["dtheta"])
+    return cam, sizes
+
+
+def size_ratios(seq: dict, p: dict) -> np.ndarray:
+    """Ratios (N, 2) of the sequence's well-visible annotated boxes to the camera's uncorrected person-size model."""
+    ann = Annotations.load(seq["annotations"])
+    q = dict(p, box_correction=None)
+    _, sizes = load_camera_and_sizes(seq, ann, q)
+    a = ann.to_array()
+    a = a[a[:, 6] >= p["min_visibility"]] if len(a) else a
+    return sizes.ratios(a[:, 2:6]) if len(a) else np.zeros((0, 2))
+
+
+def gray_of(img) -> np.ndarray:
+    return to_gray_float(img)
+
+
+def _overlaps(cands: np.ndarray, people: np.ndarray) -> np.ndarray:
+    from ..evaluate.matching import polar_intersection
+
+    if len(people) == 0 or len(cands) == 0:
+        return np.zeros(len(cands), bool)
+    return np.any(polar_intersection(cands, people) > 0, axis=1)
+
+
+def random_negatives(rng, sizes: SizeModel, spec: DescriptorSpec, people: np.ndarray, n: int, smin: float,
+                     smax: float) -> np.ndarray:
+    """``n`` person boxes at random positions and scales whose descriptor windows overlap no annotated person."""
+    lo, hi = sizes.r_range
+    out = []
+    for _ in range(20):
+        m = 4 * n
+        th = rng.uniform(0, TWO_PI, m)
+        r = rng.uniform(lo, hi, m)
+        s = np.exp(rng.uniform(math.log(smin), math.log(smax), m))
+        b = sizes.box(th, r, s)
+        ok = ~_overlaps(spec.window_of(b), people)
+        out.extend(b[ok])
+        if len(out) >= n:
+            break
+    return np.asarray(out[:n], float).reshape(-1, 4)
+
+
+def jittered(rng, boxes: np.ndarray, n: int) -> np.ndarray:
+    """``n`` copies of each box shifted by up to ±10 % of its width in angle and ±5 % of its height in radius, and
+    scaled by up to ±5 %."""
+    if n == 0 or len(boxes) == 0:
+        return np.zeros((0, 4))
+    b = np.repeat(boxes, n, axis=0)
+    h = b[:, 3] - b[:, 2]
+    rm = 0.5 * (b[:, 2] + b[:, 3]) + rng.uniform(-0.05, 0.05, len(b)) * h
+    s = np.exp(rng.uniform(-0.05, 0.05, len(b)))
+    th = b[:, 0] + rng.uniform(-0.1, 0.1, len(b)) * b[:, 1]
+    return np.stack([np.mod(th, TWO_PI), b[:, 1] * s, rm - 0.5 * h * s, rm + 0.5 * h * s], axis=1)
+
+
+def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
+    """Descriptors of one training sequence. ``seq``: name, source, annotations, camera, modality. ``p``:
+    min_visibility, jitter, polarity_flip, negatives_per_frame, frame_step, person_height_m, person_width_m,
+    scale_steps, scale_step. Returns arrays X, y, kind, frame, box (and the sizes table)."""
+    spec = DescriptorSpec.from_dict(spec_d)
+    ann = Annotations.load(seq["annotations"])
+    cam, sizes = load_camera_and_sizes(seq, ann, p)
+    ex = make_extractor(spec, cam, sizes, p["scale_steps"], p["scale_step"])
+    rng = np.random.default_rng(seed)
+    smax = p["scale_step"] ** p["scale_steps"]
+    by_frame = ann.by_frame()
+    flip = bool(p["polarity_flip"]) and spec.descriptor not in RAM_DESCRIPTORS and \
+        str(seq.get("modality") or "").startswith("thermal")
+    Xs, ys, kinds, frames, boxes = [], [], [], [], []
+
+    def add(X, kind, fidx, b):
+        Xs.append(X)
+        ys.append(np.full(len(X), 1 if kind in (KIND_POSITIVE, KIND_JITTER) else -1, np.int8))
+        kinds.append(np.full(len(X), kind, np.int8))
+        frames.append(np.full(len(X), fidx, np.int32))
+        boxes.append(np.asarray(b, float).reshape(-1, 4))
+
+    src = open_source(seq["source"])
+    for fr in src.frames(step=p["frame_step"]):
+        fa = by_frame.get(fr.index)
+        if fa is None:
+            continue
+        gray = gray_of(fr.image)
+        people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
+        vis = np.array([q.visibility for q in fa.people], float)
+        pos = people[vis >= p["min_visibility"]]
+        # windows must sit inside the scan's radius range to be comparable with what the scan sees
+        rm = 0.5 * (pos[:, 2] + pos[:, 3]) if len(pos) else np.zeros(0)
+        pos = pos[(rm >= sizes.r_range[0]) & (rm <= sizes.r_range[1])] if len(pos) else pos
+        neg = random_negatives(rng, sizes, spec, people, p["negatives_per_frame"], 1.0 / smax, smax)
+        variants = [gray]
+        if flip:
+            variants.append(255.0 - gray)
+        for vi, g in enumerate(variants):
+            S = ex.integral(g)
+            if len(pos):
+                jit = jittered(rng, pos, p["jitter"])
+                for mirror in (False, True):
+                    add(ex.describe(S, pos, mirror), KIND_POSITIVE, fr.index, pos)
+                    if len(jit):
+                        add(ex.describe(S, jit, mirror), KIND_JITTER, fr.index, jit)
+            if vi == 0 and len(neg):
+                add(ex.describe(S, neg, False), KIND_NEGATIVE, fr.index, neg)
+    if not Xs:
+        return {"X": np.zeros((0, spec_dim(spec, ex)), np.float32), "y": np.zeros(0, np.int8),
+                "kind": np.zeros(0, np.int8), "frame": np.zeros(0, np.int32), "box": np.zeros((0, 4)),
+                "sizes": sizes.to_dict()}
+    return {"X": np.concatenate(Xs).astype(np.float32), "y": np.concatenate(ys), "kind": np.concatenate(kinds),
+            "frame": np.concatenate(frames), "box": np.concatenate(boxes), "sizes": sizes.to_dict()}
+
+
+def spec_dim(spec: DescriptorSpec, ex) -> int:
+    if spec.descriptor in RAM_DESCRIPTORS:
+        return spec.dim
+    return int(ex.hog.getDescriptorSize())
+
+
+def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Hard negatives of one training sequence: the ``cap`` highest-scoring scan windows with a decision value
+    above −1 (inside the margin) whose windows overlap no annotated person. Returns ``(scores, X)``."""
+    spec = DescriptorSpec.from_dict(spec_d)
+    ann = Annotations.load(seq["annotations"])
+    cam, sizes = load_camera_and_sizes(seq, ann, p)
+    ex = make_extractor(spec, cam, sizes, p["scale_steps"], p["scale_step"])
+    by_frame = ann.by_frame()
+    fs, Xs = [], []
+    w = np.asarray(w, np.float32)
+    if spec.descriptor in RAM_DESCRIPTORS:
+        from ..detect.scan import RamDetector
+        from ..detect.svm import LinearModel
+
+        det = RamDetector(ex, LinearModel(w, b, -1.0, 0.0), scale_steps=p["scale_steps"],
+                          scale_step=p["scale_step"], radial_stride=p["radial_stride"],
+                          angular_stride=p["angular_stride"], threshold=0.5, nms_iou=0.5)
+        wins = det.windows
+        win_boxes = spec.window_of(det.boxes)
+    else:
+        from ..detect.svm import LinearModel
+        from .unwrap import UnwrapDetector
+
+        det = UnwrapDetector(ex, LinearModel(w, b, -1.0, 0.0), scale_step=p["scale_step"], threshold=0.5,
+                             nms_iou=0.5)
+    n_frames = max(1, len(by_frame) // p["frame_step"])
+    per_frame = max(4, int(math.ceil(2.0 * cap / n_frames)))
+    for fr in open_source(seq["source"]).frames(step=p["frame_step"]):
+        fa = by_frame.get(fr.index)
+        if fa is None:
+            continue
+        gray = gray_of(fr.image)
+        people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
+        if spec.descriptor in RAM_DESCRIPTORS:
+            f = det.scores(gray)
+            S = ex.integral(gray)
+            cand = np.nonzero(f > -1.0)[0]
+            cand = cand[~_overlaps(win_boxes[cand], people)]
+            cand = cand[np.argsort(-f[cand])[:per_frame]]
+            if len(cand):
+                fs.append(f[cand])
+                Xs.append(ex.describe_windows(S, wins[cand]))
+        else:
+            S = ex.integral(gray)
+            rects, f = det.raw(S, -1.0)
+            if len(rects) == 0:
+                continue
+            pb = ex.people_of_rects(rects)
+            ok = ~_overlaps(spec.window_of(pb), people)
+            idx = np.nonzero(ok)[0]
+            idx = idx[np.argsort(-f[idx])[:per_frame]]
+            if len(idx):
+                fs.append(f[idx].astype(np.float32))
+                Xs.append(ex.describe_rects(S, rects[idx]))
+    if not Xs:
+        return np.zeros(0, np.float32), np.zeros((0, len(w)), np.float32)
+    f = np.concatenate(fs)
+    X = np.concatenate(Xs)
+    top = np.argsort(-f)[:cap]
+    return f[top], X[top]
+
+
+def seq_dict(ref) -> dict:
+    return {"name": ref.name, "source": str(ref.source), "annotations": str(ref.annotations) if ref.annotations else None,
+            "camera": str(ref.camera) if ref.camera else None, "modality": ref.modality, "split": ref.split}
+

@@ -1,0 +1,462 @@
+"""Numba kernels of the RAM scan (DESIGN §6): gradients, polar binning, the polar integral histogram with wrap,
+and per-window descriptors read off it by O(1) look-ups.
+
+Arrays and scalars in, arrays out; no omnitrack imports. Conventions:
+
+- the **polar lattice** has ``nr`` rings × ``na`` angle bins; a pixel's fine bin is ``ring * na + abin`` (−1 when the
+  pixel lies outside the lattice). The lookup table is built once per camera (``omnitrack.features.lattice``);
+- the integral histogram ``S`` has shape ``(nr + 1, na + 1, k)``: ``S[i, a]`` sums the fine bins of rings ``< i``
+  and angles ``< a``. Angles wrap: the sum over angles ``< a`` for any integer ``a`` (negative or ≥ na) is
+  ``S[i, a mod na] + floor(a / na) · S[i, na]`` (:func:`_F`), so windows straddling θ = 0 need no special case;
+- a **window** is ``(i0, i1, a0, na_w, flip_r, flip_a)``: rings ``[i0, i1)`` (clamped to the lattice, so windows
+  crossing the annulus edge read empty cells there), angles ``[a0, a0 + na_w)`` (any integers), and whether to read
+  the cells in reversed radial order (a floor-mounted rig, where the head points inward) and reversed angular
+  order (a mirror image: the orientation bins are reflected too, β → π − β).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_PI = math.pi
+
+
+@nb.njit(cache=True, nogil=True)
+def gradients(img):
+    """Central differences ``[-1, 0, 1]`` on the raw image (any numeric dtype, uint8 safe) → ``gx, gy`` float32.
+
+    The one-pixel image border gets zero gradient (no neighbour on one side)."""
+    h, w = img.shape
+    gx = np.zeros((h, w), np.float32)
+    gy = np.zeros((h, w), np.float32)
+    for y in range(1, h - 1):
+        for x in range(1, w - 1):
+            gx[y, x] = np.float32(img[y, x + 1]) - np.float32(img[y, x - 1])
+            gy[y, x] = np.float32(img[y + 1, x]) - np.float32(img[y - 1, x])
+    return gx, gy
+
+
+@nb.njit(cache=True, nogil=True)
+def bin_orientations(gx, gy, pix, pbin, cosp, sinp, fr, ft, nbins, k):
+    H = np.zeros((nbins, k), np.float64)
+    bin_orientations_into(H, gx, gy, pix, pbin, cosp, sinp, fr, ft)
+    return H
+
+
+@nb.njit(cache=True, nogil=True)
+def bin_orientations_into(H, gx, gy, pix, pbin, cosp, sinp, fr, ft):
+    """Each lattice pixel's gradient, taken relative to its own radial direction and made unsigned, dropped into its
+    fine polar bin with a magnitude-weighted linear vote between the two nearest of ``k`` orientation bins.
+
+    ``pix`` flat image indices of the lattice pixels, ``pbin`` their fine bins, ``cosp/sinp`` their radial unit
+    vectors, ``fr/ft`` per-pixel scale factors of the radial / tangential components (1 for HOG; the Jacobian to
+    the viewing sphere for gradient coding). Returns ``H (nbins, k)`` float64. Orientation bin ``b`` is centred on
+    ``(b + ½)·π/k``, β = atan2(g_t, g_r) mod π. ``_into`` zeroes and fills a preallocated ``H``."""
+    H[:] = 0.0
+    k = H.shape[1]
+    w = gx.shape[1]
+    step = _PI / k
+    for n in range(pix.shape[0]):
+        p = pix[n]
+        y = p // w
+        x = p - y * w
+        gxv = gx[y, x]
+        gyv = gy[y, x]
+        if gxv == 0.0 and gyv == 0.0:
+            continue
+        c = cosp[n]
+        s = sinp[n]
+        gr = (gxv * c + gyv * s) * fr[n]
+        gt = (gyv * c - gxv * s) * ft[n]
+        mag = math.sqrt(gr * gr + gt * gt)
+        beta = math.atan2(gt, gr)
+        if beta < 0.0:
+            beta += _PI
+        if beta >= _PI:
+            beta -= _PI
+        pos = beta / step - 0.5
+        b0 = int(math.floor(pos))
+        f = pos - b0
+        b1 = b0 + 1
+        if b0 < 0:
+            b0 += k
+        if b1 >= k:
+            b1 -= k
+        q = pbin[n]
+        H[q, b0] += mag * (1.0 - f)
+        H[q, b1] += mag * f
+    return H
+
+
+@nb.njit(cache=True, nogil=True)
+def bin_values(img, pix, pbin, nbins):
+    """Intensity sum and pixel count per fine polar bin → ``H (nbins, 2)`` float64 (channels: Σ I, count)."""
+    H = np.zeros((nbins, 2), np.float64)
+    bin_values_into(H, img, pix, pbin)
+    return H
+
+
+@nb.njit(cache=True, nogil=True)
+def bin_values_into(H, img, pix, pbin):
+    H[:] = 0.0
+    w = img.shape[1]
+    for n in range(pix.shape[0]):
+        p = pix[n]
+        y = p // w
+        x = p - y * w
+        q = pbin[n]
+        H[q, 0] += np.float64(img[y, x])
+        H[q, 1] += 1.0
+    return H
+
+
+@nb.njit(cache=True, nogil=True)
+def integral(H, nr, na):
+    """Fine histogram ``H (nr·na, k)`` → polar integral histogram ``S (nr + 1, na + 1, k)`` (sums over rings < i and
+    angles < a)."""
+    S = np.empty((nr + 1, na + 1, H.shape[1]), np.float64)
+    integral_into(S, H)
+    return S
+
+
+@nb.njit(cache=True, nogil=True)
+def integral_into(S, H):
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    k = H.shape[1]
+    S[0, :, :] = 0.0
+    S[:, 0, :] = 0.0
+    row = np.zeros(k, np.float64)
+    for i in range(nr):
+        for c in range(k):
+            row[c] = 0.0
+        for a in range(na):
+            q = i * na + a
+            for c in range(k):
+                row[c] += H[q, c]
+                S[i + 1, a + 1, c] = S[i, a + 1, c] + row[c]
+    return S
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _F(S, i, a, c):
+    """Sum over rings < i (clamped to the lattice) and angles < a (any integer, wrapping) of channel c."""
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    if i <= 0:
+        return 0.0
+    if i > nr:
+        i = nr
+    q = a // na
+    m = a - q * na
+    return S[i, m, c] + q * S[i, na, c]
+
+
+@nb.njit(cache=True, nogil=True)
+def _cells(S, win, ncr, nca, orient, cells):
+    """Cell sums of one window into ``cells (ncr, nca, k)``, in the window's reading order (reversed radially after
+    ``flip_r``, angularly after ``flip_a``). Each flip alone is a reflection of the window, which maps the relative
+    orientation β to π − β, so when ``orient`` (the channels are orientation bins) and exactly one flip is set the
+    bins are reflected too (b → k − 1 − b); both flips together are a 180° rotation, which leaves unsigned β alone.
+
+    The (ncr + 1) × (nca + 1) cell corners are read once each (one wrap computation per corner), then differenced."""
+    k = S.shape[2]
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    i0 = win[0]
+    i1 = win[1]
+    a0 = win[2]
+    naw = win[3]
+    flip_r = win[4] != 0
+    flip_a = win[5] != 0
+    refl = orient and (flip_r != flip_a)
+    corner = np.empty((ncr + 1, nca + 1, k), np.float64)
+    for u in range(ncr + 1):
+        i = i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5))
+        if i > nr:
+            i = nr
+        for v in range(nca + 1):
+            a = a0 + int(math.floor(v * naw / nca + 0.5))
+            if i <= 0:
+                for c in range(k):
+                    corner[u, v, c] = 0.0
+                continue
+            q = a // na
+            m = a - q * na
+            if q == 0:
+                for c in range(k):
+                    corner[u, v, c] = S[i, m, c]
+            else:
+                for c in range(k):
+                    corner[u, v, c] = S[i, m, c] + q * S[i, na, c]
+    for u in range(ncr):
+        uu = ncr - 1 - u if flip_r else u
+        for v in range(nca):
+            vv = nca - 1 - v if flip_a else v
+            for c in range(k):
+                val = corner[u + 1, v + 1, c] - corner[u, v + 1, c] - corner[u + 1, v, c] + corner[u, v, c]
+                cc = k - 1 - c if refl else c
+                cells[uu, vv, cc] = val
+
+
+@nb.njit(cache=True, nogil=True)
+def cell_sums(S, windows, ncr, nca, orient):
+    """Raw cell sums of many windows → ``(M, ncr, nca, k)`` (the look-up step alone; for tests and the tracker)."""
+    k = S.shape[2]
+    out = np.zeros((windows.shape[0], ncr, nca, k), np.float64)
+    for m in range(windows.shape[0]):
+        _cells(S, windows[m], ncr, nca, orient, out[m])
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def _l2hys(v, clip, eps):
+    s = 0.0
+    for j in range(v.shape[0]):
+        s += v[j] * v[j]
+    nrm = math.sqrt(s + eps * eps)
+    for j in range(v.shape[0]):
+        v[j] /= nrm
+    if clip < 1.0:
+        s = 0.0
+        for j in range(v.shape[0]):
+            if v[j] > clip:
+                v[j] = clip
+            s += v[j] * v[j]
+        nrm = math.sqrt(s + eps * eps)
+        for j in range(v.shape[0]):
+            v[j] /= nrm
+
+
+@nb.njit(cache=True, nogil=True)
+def hog_dim(ncr, nca, k, block, stride):
+    nbr = (ncr - block) // stride + 1
+    nba = (nca - block) // stride + 1
+    return nbr * nba * block * block * k
+
+
+@nb.njit(cache=True, nogil=True)
+def _hog_one(S, win, ncr, nca, block, stride, clip, eps, cells, out):
+    k = S.shape[2]
+    _cells(S, win, ncr, nca, True, cells)
+    nbr = (ncr - block) // stride + 1
+    nba = (nca - block) // stride + 1
+    blen = block * block * k
+    o = 0
+    for br in range(nbr):
+        for ba in range(nba):
+            st = o
+            for u in range(block):
+                for v in range(block):
+                    for c in range(k):
+                        out[o] = cells[br * stride + u, ba * stride + v, c]
+                        o += 1
+            _l2hys(out[st:st + blen], clip, eps)
+
+
+@nb.njit(cache=True, nogil=True)
+def hog_windows(S, windows, ncr, nca, block, stride, clip, eps):
+    """HOG-style descriptors of many windows: cells (ncr × nca) of orientation histograms, blocks of block × block
+    cells every ``stride`` cells, each L2-Hys normalised (``clip`` < 1) or L2 (``clip`` ≥ 1) → ``(M, D)`` float32."""
+    k = S.shape[2]
+    d = hog_dim(ncr, nca, k, block, stride)
+    out = np.zeros((windows.shape[0], d), np.float32)
+    cells = np.zeros((ncr, nca, k), np.float64)
+    buf = np.zeros(d, np.float64)
+    for m in range(windows.shape[0]):
+        _hog_one(S, windows[m], ncr, nca, block, stride, clip, eps, cells, buf)
+        for j in range(d):
+            out[m, j] = buf[j]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def haar_dim(ncr, nca):
+    n2 = (ncr - 1) * (nca - 1)
+    n4 = ((ncr - 4) // 2 + 1) * ((nca - 4) // 2 + 1) if ncr >= 4 and nca >= 4 else 0
+    return 3 * (n2 + n4) + ncr * nca
+
+
+@nb.njit(cache=True, nogil=True)
+def _haar_one(S, win, ncr, nca, clip, eps, cells, means, out):
+    _cells(S, win, ncr, nca, False, cells)
+    tot = 0.0
+    cnt = 0.0
+    for u in range(ncr):
+        for v in range(nca):
+            sI = cells[u, v, 0]
+            n = cells[u, v, 1]
+            means[u, v] = sI / n if n > 0 else 0.0
+            tot += sI
+            cnt += n
+    mu = tot / cnt if cnt > 0 else 0.0
+    for u in range(ncr):
+        for v in range(nca):
+            means[u, v] -= mu
+    o = 0
+    # 2x2-cell Haar responses (radial edge, tangential edge, diagonal), stride 1; absolute value (polarity-free)
+    for u in range(ncr - 1):
+        for v in range(nca - 1):
+            a = means[u, v]
+            b = means[u, v + 1]
+            c = means[u + 1, v]
+            d = means[u + 1, v + 1]
+            out[o] = abs((c + d) - (a + b))
+            out[o + 1] = abs((b + d) - (a + c))
+            out[o + 2] = abs(a - b - c + d)
+            o += 3
+    # 4x4-cell responses (quadrants of 2x2 cells), stride 2
+    if ncr >= 4 and nca >= 4:
+        for u in range(0, ncr - 3, 2):
+            for v in range(0, nca - 3, 2):
+                q00 = means[u, v] + means[u, v + 1] + means[u + 1, v] + means[u + 1, v + 1]
+                q01 = means[u, v + 2] + means[u, v + 3] + means[u + 1, v + 2] + means[u + 1, v + 3]
+                q10 = means[u + 2, v] + means[u + 2, v + 1] + means[u + 3, v] + means[u + 3, v + 1]
+                q11 = means[u + 2, v + 2] + means[u + 2, v + 3] + means[u + 3, v + 2] + means[u + 3, v + 3]
+                out[o] = abs((q10 + q11) - (q00 + q01))
+                out[o + 1] = abs((q01 + q11) - (q00 + q10))
+                out[o + 2] = abs(q00 - q01 - q10 + q11)
+                o += 3
+    # cell contrast against the window mean, sign-free
+    for u in range(ncr):
+        for v in range(nca):
+            out[o] = abs(means[u, v])
+            o += 1
+    _l2hys(out[:o], clip, eps)
+
+
+@nb.njit(cache=True, nogil=True)
+def haar_windows(S, windows, ncr, nca, clip, eps):
+    """Haar-like responses on the window's polar cell lattice from an intensity/count integral ``S (.., .., 2)``:
+    |2-cell and 4-cell radial, tangential and diagonal differences| of mean-subtracted cell means plus |cell − window
+    mean|, L2-Hys over the window → ``(M, D)`` float32. Invariant to contrast sign and scale."""
+    d = haar_dim(ncr, nca)
+    out = np.zeros((windows.shape[0], d), np.float32)
+    cells = np.zeros((ncr, nca, 2), np.float64)
+    means = np.zeros((ncr, nca), np.float64)
+    buf = np.zeros(d, np.float64)
+    for m in range(windows.shape[0]):
+        _haar_one(S, windows[m], ncr, nca, clip, eps, cells, means, buf)
+        for j in range(d):
+            out[m, j] = buf[j]
+    return out
+
+
+@nb.njit(cache=True, nogil=True)
+def polar_nms(boxes, scores, order, iou_max):
+    """Greedy NMS of polar boxes ``(theta, dtheta, r_in, r_out)`` in descending-score ``order``; the sector IoU is
+    closed form with wrap at 2π (same formula as ``omnitrack.evaluate.matching.polar_iou``). Returns kept indices."""
+    n = boxes.shape[0]
+    keep = np.zeros(n, np.int64)
+    dead = np.zeros(n, np.bool_)
+    nk = 0
+    two_pi = 2.0 * _PI
+    for oi in range(n):
+        i = order[oi]
+        if dead[i]:
+            continue
+        keep[nk] = i
+        nk += 1
+        ai = 0.5 * min(boxes[i, 1], two_pi) * (boxes[i, 3] ** 2 - boxes[i, 2] ** 2)
+        for oj in range(oi + 1, n):
+            j = order[oj]
+            if dead[j]:
+                continue
+            rin = max(boxes[i, 2], boxes[j, 2])
+            rout = min(boxes[i, 3], boxes[j, 3])
+            if rout <= rin:
+                continue
+            la = min(boxes[i, 1], two_pi)
+            lb = min(boxes[j, 1], two_pi)
+            d = (boxes[j, 0] - boxes[i, 0] + _PI) % two_pi - _PI
+            ang = 0.0
+            for sh in (-two_pi, 0.0, two_pi):
+                lo = max(-0.5 * la, d - 0.5 * lb + sh)
+                hi = min(0.5 * la, d + 0.5 * lb + sh)
+                if hi > lo:
+                    ang += hi - lo
+            ang = min(ang, min(la, lb))
+            inter = ang * 0.5 * (rout * rout - rin * rin)
+            aj = 0.5 * lb * (boxes[j, 3] ** 2 - boxes[j, 2] ** 2)
+            union = ai + aj - inter
+            if union > 0 and inter / union > iou_max:
+                dead[j] = True
+    return keep[:nk]
+
+
+@nb.njit(cache=True, nogil=True)
+def block_grid(S, i0, i1, cw, ncr, block, bstride, clip, eps, flip_r, orient):
+    """The shared half of a row scan: for one row of windows (rings ``[i0, i1)``, cell columns ``cw`` angle bins
+    wide on a uniform grid that tiles the circle, ``na % cw == 0``), every normalised block at every cell column.
+
+    Returns ``G (nbr, ncols, block·block·k)`` float32: ``G[br, m]`` is the L2-Hys block whose top-left cell is
+    (radial cell ``br·bstride`` in reading order, column ``m``), columns wrapping at 2π. A window starting at column
+    m0 has exactly the descriptor :func:`hog_windows` gives window ``(i0, i1, m0·cw, nca·cw, flip_r, 0)``."""
+    k = S.shape[2]
+    na = S.shape[1] - 1
+    nr = S.shape[0] - 1
+    ncols = na // cw
+    cells = np.empty((ncr, ncols, k), np.float64)
+    refl = orient and flip_r
+    top = np.empty((ncols + 1, k), np.float64)
+    bot = np.empty((ncols + 1, k), np.float64)
+    for u in range(ncr):
+        ra = i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5))
+        rb = i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5))
+        ra = min(max(ra, 0), nr)
+        rb = min(max(rb, 0), nr)
+        for m in range(ncols + 1):
+            a = m * cw
+            for c in range(k):
+                top[m, c] = S[ra, a, c]
+                bot[m, c] = S[rb, a, c]
+        uu = ncr - 1 - u if flip_r else u
+        for m in range(ncols):
+            for c in range(k):
+                val = bot[m + 1, c] - top[m + 1, c] - bot[m, c] + top[m, c]
+                cc = k - 1 - c if refl else c
+                cells[uu, m, cc] = val
+    nbr = (ncr - block) // bstride + 1
+    blen = block * block * k
+    G = np.empty((nbr, ncols, blen), np.float32)
+    v = np.empty(blen, np.float64)
+    for br in range(nbr):
+        for m in range(ncols):
+            o = 0
+            for du in range(block):
+                for dv in range(block):
+                    mm = m + dv
+                    if mm >= ncols:
+                        mm -= ncols
+                    for c in range(k):
+                        v[o] = cells[br * bstride + du, mm, c]
+                        o += 1
+            _l2hys(v, clip, eps)
+            for j in range(blen):
+                G[br, m, j] = v[j]
+    return G
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def score_row(G, W, b, starts, bstride):
+    """Linear SVM scores of the windows of one row starting at cell columns ``starts``: Σ over the window's blocks
+    of ``W[br, ba] · G[br, (m0 + ba·bstride) mod ncols]`` + b. ``W (nbr, nba, blen)`` is the weight vector in the
+    descriptor's block layout."""
+    nbr, ncols, blen = G.shape
+    nba = W.shape[1]
+    out = np.empty(starts.shape[0], np.float32)
+    for n in range(starts.shape[0]):
+        m0 = starts[n]
+        s = np.float32(0.0)
+        for br in range(nbr):
+            for ba in range(nba):
+                m = m0 + ba * bstride
+                while m >= ncols:
+                    m -= ncols
+                for j in range(blen):
+                    s += W[br, ba, j] * G[br, m, j]
+        out[n] = s + b
+    return out

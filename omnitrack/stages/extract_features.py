@@ -1,0 +1,182 @@
+"""``omnitrack extract-features DATASET`` → ``features/<name>.npz`` + ``features/<name>.spec.json``."""
+
+from __future__ import annotations
+
+import logging
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BatchError, InputDataError
+from ..workspace import Manifest, digest_file, digest_obj, header, save_npz, write_json
+
+log = logging.getLogger("omnitrack.extract_features")
+
+STAGE = "extract_features"
+
+# Fields this stage needs that the config section does not define yet (requested from the lead for
+# config/features.py). Until then the stage passes these values explicitly; domain code has no defaults for them.
+PENDING_FIELDS = {
+    "cells_radial": 16,  # polar cells along the radius (feet → head) of a window
+    "cells_angular": 8,  # polar cells across the window's angle
+    "ring_px": 1.5,  # lattice ring spacing in pixels (rings equal in ray angle for parametric cameras)
+    "angle_px": 2.0,  # lattice angle-bin length at the rim in pixels
+    "context_radial": 0.125,  # window margin beyond the feet and the head, as a fraction of the person's length
+    "context_angular": 0.25,  # window margin at each side, as a fraction of the person's angular width
+    "person_height_m": 1.7,  # the standing adult of the neighbourhood mapping model
+    "person_width_m": 0.5,
+    "min_person_px": 24.0,  # people shorter than this (radially, pixels) are not searched for
+}
+
+
+def descriptor_spec(descriptor: str, pending: dict | None = None):
+    from ..features.descriptors import RAM_DESCRIPTORS, DescriptorSpec
+
+    pf = {**PENDING_FIELDS, **(pending or {})}
+    kw = {k: pf[k] for k in ("cells_radial", "cells_angular", "ring_px", "angle_px", "context_radial",
+                             "context_angular")}
+    if descriptor in RAM_DESCRIPTORS:
+        return DescriptorSpec.make(descriptor, **kw)
+    # the unwrap baseline shares the lattice rings, the context margins and the sample sets
+    return DescriptorSpec(descriptor=descriptor, **kw)
+
+
+def sampling_params(cfg, pending: dict | None = None) -> dict:
+    fc = cfg.extract_features
+    pf = {**PENDING_FIELDS, **(pending or {})}
+    return {"min_visibility": fc.min_visibility, "jitter": fc.jitter, "polarity_flip": fc.polarity_flip,
+            "negatives_per_frame": fc.negatives_per_frame, "frame_step": fc.frame_step,
+            "person_height_m": pf["person_height_m"], "person_width_m": pf["person_width_m"], "min_person_px": pf["min_person_px"],
+            "scale_steps": cfg.detect.scale_steps, "scale_step": cfg.detect.scale_step,
+            "radial_stride": cfg.detect.radial_stride, "angular_stride": cfg.detect.angular_stride}
+
+
+def box_correction(seqs, p) -> dict:
+    """How annotated boxes relate to the cylinder person model of the cameras: the median ratios of their radial
+    length and angular width (a one-parameter-each box regression, learnt from the training annotations and
+    carried by the model to the scan)."""
+    from ..features.sampling import size_ratios
+
+    rs = []
+    for s in seqs:
+        try:
+            rs.append(size_ratios(s, p))
+        except Exception as exc:  # noqa: BLE001 - a bad sequence is reported by the extraction itself
+            log.debug("%s: no size ratios (%s)", s["name"], exc)
+    r = np.concatenate(rs) if rs else np.zeros((0, 2))
+    r = r[np.all(np.isfinite(r), axis=1)]
+    if len(r) < 10:
+        return {"height": 1.0, "dtheta": 1.0, "n": int(len(r))}
+    med = np.median(r, axis=0)
+    return {"height": float(med[0]), "dtheta": float(med[1]), "n": int(len(r))}
+
+
+def _job(args):
+    from ..features.sampling import extract_sequence
+
+    seq, spec_d, p, seed = args
+    try:
+        return seq["name"], extract_sequence(seq, spec_d, p, seed), None
+    except Exception as exc:  # noqa: BLE001 - reported per sequence
+        from ..errors import OmnitrackError
+
+        if not isinstance(exc, OmnitrackError):
+            raise
+        return seq["name"], None, str(exc)
+
+
+def run(ws, cfg, dataset, force: bool = False, jobs: int = 1, progress: bool = True,
+        pending: dict | None = None) -> Path:
+    from ..features.dataset import read_dataset
+    from ..features.sampling import seq_dict
+
+    fc = cfg.extract_features
+    name = fc.name or fc.descriptor
+    dataset = Path(dataset).resolve()
+    refs = read_dataset(dataset, split="train")
+    refs = [r for r in refs if r.annotations is not None]
+    if not refs:
+        raise InputDataError(f"dataset {dataset} has no annotated training sequences; give a dataset made by "
+                             f"omnitrack synth (its train split) or with annotations/<seq>.json")
+    spec = descriptor_spec(fc.descriptor, pending)
+    p = sampling_params(cfg, pending)
+    seqs = [seq_dict(r) for r in refs]
+    p["box_correction"] = box_correction(seqs, p)
+    out = ws.features(name)
+    spec_path = ws.features_spec(name)
+    inputs = {s["name"]: digest_obj([digest_file(s["annotations"]), digest_file(s["camera"]) if s["camera"] else None,
+                                     s["source"]]) for s in seqs}
+    key = Manifest.make_key(inputs, {"section": asdict(fc), "spec": spec.to_dict(), "params": p},
+                            {"features": 1, "spec": 1})
+    man = ws.manifest()
+    if not force and man.is_current(STAGE, name, key, [out, spec_path]):
+        log.info("features %s up to date", name)
+        return out
+    seed_seq = np.random.SeedSequence(fc.seed)
+    seeds = [int(s.generate_state(1)[0]) for s in seed_seq.spawn(len(seqs))]
+    tasks = [(s, spec.to_dict(), p, sd) for s, sd in zip(seqs, seeds)]
+    results: dict[str, dict] = {}
+    failures: dict[str, str] = {}
+    bar = _bar(len(tasks), f"extract-features {name}", progress)
+    if jobs > 1 and len(tasks) > 1:
+        with ProcessPoolExecutor(max_workers=jobs) as ex:
+            for nm, res, err in ex.map(_job, tasks):
+                (failures.__setitem__(nm, err) if err else results.__setitem__(nm, res))
+                bar.update()
+    else:
+        for t in tasks:
+            nm, res, err = _job(t)
+            (failures.__setitem__(nm, err) if err else results.__setitem__(nm, res))
+            bar.update()
+    bar.close()
+    for nm, err in failures.items():
+        log.error("%s: %s", nm, err)
+    ok = [s for s in seqs if s["name"] in results]
+    if not ok:
+        raise BatchError(f"extract-features: every sequence failed ({'; '.join(failures.values())})", failures)
+    X = np.concatenate([results[s["name"]]["X"] for s in ok])
+    arrays = {"X": X.astype(np.float32), "y": np.concatenate([results[s["name"]]["y"] for s in ok]),
+              "kind": np.concatenate([results[s["name"]]["kind"] for s in ok]),
+              "frame": np.concatenate([results[s["name"]]["frame"] for s in ok]),
+              "box": np.concatenate([results[s["name"]]["box"] for s in ok]),
+              "seq": np.concatenate([np.full(len(results[s["name"]]["y"]), i, np.int16) for i, s in enumerate(ok)])}
+    npos, nneg = int((arrays["y"] > 0).sum()), int((arrays["y"] < 0).sum())
+    meta = {"name": name, "descriptor": spec.descriptor, "dim": int(X.shape[1]), "n_pos": npos, "n_neg": nneg}
+    save_npz(out, "omnitrack-features", meta, **arrays)
+    spec_doc = {**header("omnitrack-feature-spec"), "name": name, "descriptor": spec.to_dict(),
+                "spec_digest": digest_obj(spec.to_dict()), "dim": int(X.shape[1]), "params": p,
+                "dataset": str(dataset), "sequences": ok,
+                "sizes": {s["name"]: results[s["name"]]["sizes"] for s in ok},
+                "counts": {"positives": npos, "negatives": nneg}, "seed": fc.seed,
+                "polarity_flip": ("applied to thermal positives" if spec.descriptor == "unwrap-hog" and fc.polarity_flip
+                                  else "not needed: the descriptor is polarity-invariant (unsigned orientations / "
+                                       "absolute Haar responses)" if fc.polarity_flip else "off"),
+                "failed": failures}
+    write_json(spec_path, spec_doc)
+    man.record(STAGE, name, key, status="done", positives=npos, negatives=nneg)
+    log.info("features %s: %d positives, %d negatives, %d dims", name, npos, nneg, X.shape[1])
+    if failures:
+        raise BatchError(f"extract-features: {len(failures)} sequence(s) failed: "
+                         + "; ".join(f"{k}: {v}" for k, v in failures.items()), failures)
+    return out
+
+
+class _bar:
+    def __init__(self, total, label, enabled):
+        self.total, self.label, self.enabled, self.n = total, label, enabled, 0
+
+    def update(self, k=1):
+        self.n += k
+        if self.enabled:
+            import sys
+
+            sys.stderr.write(f"\r{self.label}: {self.n}/{self.total}")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.enabled:
+            import sys
+
+            sys.stderr.write("\n")

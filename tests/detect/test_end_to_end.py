@@ -1,0 +1,134 @@
+"""A small, fast end-to-end run through the CLI: synth → extract-features → train-svm → detect, an AP floor on the
+held-out split, and the bad-input contract of detect (a truncated video, a camera of another image size, a model
+of another method: clear one-line message, exit 1, the other videos still done)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CFG = """\
+synth:
+  preset: demo
+  sequences: 1
+  frames: 20
+  seed: 3
+  size: 320
+extract_features:
+  frame_step: 1
+  negatives_per_frame: 30
+train_svm:
+  c_grid: [0.1]
+  cv_folds: 2
+  hard_negative_rounds: 1
+  hard_negatives_per_round: 500
+detect:
+  threshold: 0.3
+"""
+
+
+def omni(ws, *args, check=True):
+    env = dict(os.environ)
+    env.setdefault("NUMBA_CACHE_DIR", "/tmp/nbcache")
+    p = subprocess.run([sys.executable, "-m", "omnitrack", "-w", str(ws), *map(str, args)], capture_output=True,
+                       text=True, env=env)
+    if check and p.returncode != 0:
+        raise AssertionError(f"omnitrack {' '.join(map(str, args))} exited {p.returncode}:\n{p.stderr[-2000:]}")
+    return p
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("e2e")
+    ws = root / "ws"
+    ws.mkdir()
+    (ws / "config.yaml").write_text(CFG)
+    data = root / "data"
+    omni(ws, "synth", data, "--preset", "demo")
+    omni(ws, "extract-features", data)
+    omni(ws, "train-svm")
+    return root, ws, data
+
+
+def test_pipeline_artefacts_and_ap_floor(trained):
+    from omnitrack.detect.quality import ap50
+    from omnitrack.features.dataset import read_dataset
+    from omnitrack.io.annotations import Annotations
+    from omnitrack.io.tables import read_detections
+
+    root, ws, data = trained
+    spec = json.loads((ws / "features" / "ram-hog.spec.json").read_text())
+    assert spec["dataset"] == str(data.resolve()) and spec["counts"]["positives"] > 20
+    model = json.loads((ws / "models" / "ram-hog" / "spec.json").read_text())
+    assert len(model["rounds"]) == 2 and model["rounds"][1]["hard_negatives"] > 0
+    assert model["platt"]["A"] < 0 and model["cv_ap"] > 0.8
+    test = [s for s in read_dataset(data, split="test")]
+    omni(ws, "detect", *[s.source for s in test], "--model", "ram-hog")
+    pairs = []
+    for s in test:
+        det = read_detections(ws / "detections" / f"{s.name}.csv")
+        meta = json.loads((ws / "detections" / f"{s.name}.json").read_text())
+        assert meta["format"] == "omnitrack-detections-meta" and meta["method"] == "ram-hog"
+        assert meta["frames"] == 20 and len(meta["camera_digest"]) == 16
+        ann = Annotations.load(s.annotations)
+        pairs.append((ann, det, [f.frame for f in ann.frames]))
+    ap = ap50(pairs)
+    assert ap >= 0.6, f"AP50 {ap:.3f} on the held-out split"
+    # a second run is up to date
+    p = omni(ws, "detect", *[s.source for s in test], "--model", "ram-hog")
+    assert "up to date" in p.stdout
+
+
+def test_bad_inputs_are_reported_and_the_rest_done(trained, tmp_path):
+    from omnitrack.features.dataset import read_dataset
+
+    root, ws, data = trained
+    test = read_dataset(data, split="test")[0]
+    good = tmp_path / "good.mp4"
+    shutil.copy(data / "videos" / f"{test.name}.mp4", good)
+    raw = good.read_bytes()
+    bad = tmp_path / "truncated.mp4"
+    bad.write_bytes(raw[: len(raw) // 2])
+    vids = tmp_path / "vids"
+    vids.mkdir()
+    shutil.copy(good, vids / "good.mp4")
+    shutil.copy(bad, vids / "truncated.mp4")
+    p = omni(ws, "detect", vids, "--camera", data / "camera.yaml", "--model", "ram-hog", "--force", check=False)
+    assert p.returncode == 1
+    assert "truncated" in p.stderr and ("decode" in p.stderr or "open" in p.stderr)
+    assert (ws / "detections" / "good.csv").exists()
+    # a camera for another image size
+    import yaml
+
+    cam = yaml.safe_load((data / "camera.yaml").read_text())
+    cam["image_size"] = [640, 640]
+    cam["centre"] = [319.5, 319.5]
+    (tmp_path / "cam640.yaml").write_text(yaml.safe_dump(cam))
+    p = omni(ws, "detect", good, "--camera", tmp_path / "cam640.yaml", "--model", "ram-hog", "--force", check=False)
+    assert p.returncode == 1 and "640x640" in p.stderr and "--camera" in p.stderr
+    # a model of another method
+    p = omni(ws, "detect", good, "--camera", data / "camera.yaml", "--model", "ram-hog", "--method", "ram-haar",
+             "--force", check=False)
+    assert p.returncode == 1 and "ram-hog model" in p.stderr
+
+
+def test_missing_camera_says_how_to_get_one(tmp_path, trained):
+    root, ws, data = trained
+    clip = tmp_path / "clip"
+    clip.mkdir()
+    src = sorted((data / "frames").iterdir())[0]
+    for f in sorted(src.iterdir())[:2]:
+        shutil.copy(f, clip / f.name)
+    ws2 = tmp_path / "ws2"
+    ws2.mkdir()
+    shutil.copytree(ws / "models", ws2 / "models")
+    p = omni(ws2, "detect", clip, "--model", "ram-hog", check=False)
+    assert p.returncode == 2 and "calibrate" in p.stderr and "annulus" in p.stderr
+    _ = np
