@@ -54,6 +54,15 @@ extract_features:  # Positive and negative training windows and the descriptor c
   negatives_per_frame: 20  # random person-free windows per training frame
   frame_step: 2  # use every n-th annotated frame
   seed: 0  # seed of every random draw of this stage
+  cells_radial: 16  # polar cells along the radius (feet → head) of a window
+  cells_angular: 8  # polar cells across the window's angle
+  ring_px: 1.5  # lattice ring spacing in pixels (rings equal in ray angle for parametric cameras)
+  angle_px: 2.0  # lattice angle-bin length at the rim in pixels
+  context_radial: 0.125  # window margin beyond the feet and the head, fraction of the person's length
+  context_angular: 0.25  # window margin at each side, fraction of the person's angular width
+  person_height_m: 1.7  # the standing adult of the neighbourhood mapping model, metres
+  person_width_m: 0.5  # shoulder width of that adult, metres
+  min_person_px: 24.0  # people shorter than this (radially, pixels) are not searched for
 
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
   name: ''  # models/<name>/; empty = the features name

@@ -23,6 +23,15 @@ class FeaturesConfig:
     negatives_per_frame: int = 20  # random person-free windows per training frame
     frame_step: int = 2  # use every n-th annotated frame
     seed: int = 0  # seed of every random draw of this stage
+    cells_radial: int = 16  # polar cells along the radius (feet → head) of a window
+    cells_angular: int = 8  # polar cells across the window's angle
+    ring_px: float = 1.5  # lattice ring spacing in pixels (rings equal in ray angle for parametric cameras)
+    angle_px: float = 2.0  # lattice angle-bin length at the rim in pixels
+    context_radial: float = 0.125  # window margin beyond the feet and the head, fraction of the person's length
+    context_angular: float = 0.25  # window margin at each side, fraction of the person's angular width
+    person_height_m: float = 1.7  # the standing adult of the neighbourhood mapping model, metres
+    person_width_m: float = 0.5  # shoulder width of that adult, metres
+    min_person_px: float = 24.0  # people shorter than this (radially, pixels) are not searched for
 
     def __post_init__(self):
         if self.descriptor not in DESCRIPTORS:
@@ -30,6 +39,15 @@ class FeaturesConfig:
                               f"{', '.join(DESCRIPTORS)}")
         if not 0.0 <= self.min_visibility <= 1.0:
             raise ConfigError(f"config key 'extract_features.min_visibility': {self.min_visibility} not in [0, 1]")
+        if self.cells_radial < 2 or self.cells_angular < 2:
+            raise ConfigError(f"config keys 'extract_features.cells_radial/cells_angular': "
+                              f"{self.cells_radial}x{self.cells_angular} must both be >= 2")
+        if self.ring_px <= 0 or self.angle_px <= 0:
+            raise ConfigError(f"config keys 'extract_features.ring_px/angle_px': {self.ring_px}/{self.angle_px} "
+                              f"must be > 0 pixels")
+        if not (0.5 <= self.person_height_m <= 2.5 and 0.1 <= self.person_width_m <= 1.5):
+            raise ConfigError(f"config keys 'extract_features.person_height_m/person_width_m': "
+                              f"{self.person_height_m}/{self.person_width_m} m are not a person's size")
         if self.frame_step < 1:
             raise ConfigError(f"config key 'extract_features.frame_step': {self.frame_step} must be >= 1")
 
