@@ -151,6 +151,15 @@ def _require_exists(path: str | Path, what: str) -> Path:
     return p
 
 
+def _expand_split(inputs, split):
+    """With ``--split``, dataset folders become the list of that split's sequence sources."""
+    if split is None:
+        return list(inputs)
+    from .io.frames import discover_sources
+
+    return discover_sources(inputs, split=split)
+
+
 def _with_cfg(cfg, section: str, **overrides):
     """Apply CLI overrides (non-None values) to a config section; the resolved config records them."""
     changes = {k: v for k, v in overrides.items() if v is not None}
@@ -184,11 +193,11 @@ CONTEXT_SETTINGS = {"help_option_names": ["-h", "--help"], "max_content_width": 
              epilog="""\b
 Example (the whole pipeline on synthetic data):
   omnitrack -w work synth data/demo --preset demo
-  omnitrack -w work extract-features data/demo/train
+  omnitrack -w work extract-features data/demo          # uses the train split
   omnitrack -w work train-svm
-  omnitrack -w work detect data/demo/test
-  omnitrack -w work track
-  omnitrack -w work evaluate data/demo/test
+  omnitrack -w work detect data/demo --split test
+  omnitrack -w work track data/demo --split test
+  omnitrack -w work evaluate data/demo
 
 Exit codes: 0 ok (or up to date) · 1 bad input data / some sequences failed · 2 usage or config error ·
 3 an evaluate --fail-under gate was not met.""")
@@ -285,9 +294,9 @@ def calibrate(obj: _Ctx, images, pattern, square, model, corners, output):
 # ----------------------------------------------------------------------------------------------- extract-features
 @cli.command("extract-features", context_settings=CONTEXT_SETTINGS, epilog="""\b
 Examples:
-  omnitrack -w work extract-features data/demo/train
-  omnitrack -w work extract-features data/demo/train --descriptor ram-haar
-  omnitrack -w work extract-features data/demo/train --descriptor unwrap-hog   # the baseline's training set""")
+  omnitrack -w work extract-features data/demo                      # the train split of a synth dataset
+  omnitrack -w work extract-features data/demo --descriptor ram-haar
+  omnitrack -w work extract-features data/demo --descriptor unwrap-hog   # the baseline's training set""")
 @click.argument("dataset", type=click.Path(path_type=Path))
 @click.option("--descriptor", type=click.Choice(["ram-hog", "ram-haar", "ram-gradcode", "unwrap-hog"]),
               default=None, help="Descriptor [default: extract_features.descriptor].")
@@ -333,7 +342,7 @@ def train_svm(obj: _Ctx, features_name, name, force):
 # --------------------------------------------------------------------------------------------------------- detect
 @cli.command(context_settings=CONTEXT_SETTINGS, epilog="""\b
 Examples:
-  omnitrack -w work detect data/demo/test            # every sequence of a dataset, shipped default model
+  omnitrack -w work detect data/demo --split test    # a dataset's test sequences, shipped default model
   omnitrack -w work detect videos/*.mp4 --model ram-hog --jobs 2
   omnitrack -w work detect clip.mp4 --method unwrap-hog --overlay""")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(path_type=Path))
@@ -342,11 +351,13 @@ Examples:
 @click.option("--model", default=None, help="models/<name> or a model folder [default: the shipped model].")
 @click.option("--camera", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="camera.yaml [default: <workspace>/camera.yaml, or the dataset's own cameras].")
+@click.option("--split", type=click.Choice(["train", "test"]), default=None,
+              help="Of a dataset folder, only the sequences of this split.")
 @click.option("--overlay", is_flag=True, help="Also write overlays/<seq>.mp4.")
 @click.option("--force", is_flag=True, help="Recompute even if up to date.")
 @click.option("--jobs", type=int, default=1, show_default=True, help="Videos processed in parallel.")
 @click.pass_obj
-def detect(obj: _Ctx, inputs, method, model, camera, overlay, force, jobs):
+def detect(obj: _Ctx, inputs, method, model, camera, split, overlay, force, jobs):
     """Detect people in videos or frame folders (polar scan, polar NMS)."""
 
     def go(ws, cfg, mod):
@@ -356,7 +367,8 @@ def detect(obj: _Ctx, inputs, method, model, camera, overlay, force, jobs):
             _require_exists(camera, "camera file")
         cfg = _with_cfg(cfg, "detect", method=method, model=model)
         _write_resolved(ws, cfg)
-        res = mod.run(ws, cfg, list(inputs), camera=camera, overlay=overlay, force=force, jobs=jobs,
+        sources = _expand_split(inputs, split)
+        res = mod.run(ws, cfg, sources, camera=camera, overlay=overlay, force=force, jobs=jobs,
                       progress=obj.progress)
         if res is not None:
             click.echo(str(res))
@@ -368,7 +380,7 @@ def detect(obj: _Ctx, inputs, method, model, camera, overlay, force, jobs):
 @cli.command(context_settings=CONTEXT_SETTINGS, epilog="""\b
 Examples:
   omnitrack -w work track                             # every detections/<seq>.csv, polar particle filter
-  omnitrack -w work track data/demo/test --tracker kalman-xy
+  omnitrack -w work track data/demo --split test --tracker kalman-xy
   omnitrack -w work track --detections-only --detections det.txt""")
 @click.argument("inputs", nargs=-1, type=click.Path(path_type=Path))
 @click.option("--tracker", type=click.Choice(["polar-pf", "kalman-xy"]), default=None,
@@ -376,11 +388,13 @@ Examples:
 @click.option("--detections-only", is_flag=True, help="Track from detections alone (no frames re-read).")
 @click.option("--detections", type=click.Path(path_type=Path), default=None,
               help="External detections (MOT det.txt or CEPDOF rotated-box JSON) instead of detections/.")
+@click.option("--split", type=click.Choice(["train", "test"]), default=None,
+              help="Of a dataset folder, only the sequences of this split.")
 @click.option("--overlay", is_flag=True, help="Also write overlay videos with ids and trails.")
 @click.option("--force", is_flag=True, help="Recompute even if up to date.")
 @click.option("--jobs", type=int, default=1, show_default=True, help="Sequences processed in parallel.")
 @click.pass_obj
-def track(obj: _Ctx, inputs, tracker, detections_only, detections, overlay, force, jobs):
+def track(obj: _Ctx, inputs, tracker, detections_only, detections, split, overlay, force, jobs):
     """Track people over time with the rotational-kinematics particle filter."""
 
     def go(ws, cfg, mod):
@@ -390,7 +404,8 @@ def track(obj: _Ctx, inputs, tracker, detections_only, detections, overlay, forc
             _require_exists(detections, "detections file")
         cfg = _with_cfg(cfg, "track", tracker=tracker)
         _write_resolved(ws, cfg)
-        res = mod.run(ws, cfg.track, inputs=list(inputs), detections_only=detections_only, tracker=tracker,
+        res = mod.run(ws, cfg.track, inputs=_expand_split(inputs, split) if inputs else [],
+                      detections_only=detections_only, tracker=tracker,
                       detections=detections, jobs=jobs, force=force, overlay=overlay, progress=obj.progress)
         if res is not None and not isinstance(res, dict):
             click.echo(str(res))
@@ -414,9 +429,9 @@ def _parse_gate(items):
 
 @cli.command(context_settings=CONTEXT_SETTINGS, epilog="""\b
 Examples:
-  omnitrack -w work evaluate data/demo/test           # detections/ and tracks/ against the dataset's annotations
+  omnitrack -w work evaluate data/demo                # detections/ and tracks/ against the dataset's annotations
   omnitrack -w work evaluate gt/ --predictions my_tracks/ --match rotated
-  omnitrack -w work evaluate data/demo/test --fail-under AP50=0.9 --fail-under IDF1=0.8   # exit 3 if not met""")
+  omnitrack -w work evaluate data/demo --fail-under AP50=0.9 --fail-under IDF1=0.8   # exit 3 if not met""")
 @click.argument("gt", type=click.Path(path_type=Path))
 @click.option("--predictions", type=click.Path(path_type=Path), default=None,
               help="Predictions folder/file [default: <workspace>/detections and <workspace>/tracks].")

@@ -30,11 +30,12 @@ def main() -> int:
     steps = [
         ("synth", ["synth", str(data), "--preset", "demo", "--seed", str(args.seed), "--jobs", str(args.jobs),
                    "--preview"], []),
-        ("extract-features", ["extract-features", str(data / "train"), "--jobs", str(args.jobs)], ["synth"]),
+        ("extract-features", ["extract-features", str(data), "--jobs", str(args.jobs)], ["synth"]),
         ("train-svm", ["train-svm"], ["extract-features"]),
-        ("detect", ["detect", str(data / "test"), "--jobs", str(args.jobs), "--overlay"], ["synth"]),
-        ("track", ["track", str(data / "test"), "--jobs", str(args.jobs)], ["detect"]),
-        ("evaluate", ["evaluate", str(data / "test")], ["detect"]),
+        ("detect", ["detect", str(data), "--split", "test", "--model", "ram-hog", "--jobs", str(args.jobs),
+                    "--overlay"], ["train-svm"]),
+        ("track", ["track", str(data), "--split", "test", "--jobs", str(args.jobs), "--overlay"], ["detect"]),
+        ("evaluate", ["evaluate", str(data)], ["detect"]),
     ]
     status: dict[str, str] = {}
     timings: dict[str, float] = {}

@@ -46,10 +46,27 @@ def is_source(path: Path) -> bool:
     return (path.is_file() and path.suffix.lower() in VIDEO_EXTS) or (path.is_dir() and bool(list_images(path)))
 
 
-def discover_sources(inputs) -> list[Path]:
+def _split_names(dataset: Path, split: str | None) -> set[str] | None:
+    """Names of the sequences of ``split`` in ``dataset/dataset.yaml`` (None = no filter)."""
+    if split is None or not (dataset / "dataset.yaml").exists():
+        return None
+    from ..workspace import read_yaml
+
+    meta = read_yaml(dataset / "dataset.yaml", "omnitrack-dataset")
+    seqs = meta.get("sequences") or []
+    names = {str(s.get("name")) for s in seqs if s.get("split") == split}
+    if not names:
+        known = sorted({str(s.get("split")) for s in seqs if s.get("split")})
+        raise InputDataError(f"dataset {dataset} has no '{split}' sequences"
+                             + (f" (its splits: {', '.join(known)})" if known else " (it has no splits)"))
+    return names
+
+
+def discover_sources(inputs, split: str | None = None) -> list[Path]:
     """Expand CLI inputs into sources: a video file, a frame folder, or a folder of videos / frame folders.
 
-    A dataset folder (with ``videos/`` or ``frames/``) expands to the sequences inside it.
+    A dataset folder (with ``videos/`` or ``frames/``) expands to the sequences inside it; with ``split``, only the
+    sequences its ``dataset.yaml`` labels with that split (``train`` / ``test``).
     """
     out: list[Path] = []
     for raw in inputs:
@@ -62,12 +79,15 @@ def discover_sources(inputs) -> list[Path]:
                                      f"({', '.join(VIDEO_EXTS)}); give a video or a folder of frames")
             out.append(p)
             continue
-        sub = [d for d in (p / "videos", p / "frames") if d.is_dir()]
+        sub = [d for d in (p / "frames", p / "videos") if d.is_dir()]  # lossless frames first
         if sub:
+            wanted = _split_names(p, split)
             seen = set()
             for d in sub:
                 for q in sorted(d.iterdir(), key=_natural_key):
                     name = sequence_name(q)
+                    if wanted is not None and name not in wanted:
+                        continue
                     if name not in seen and is_source(q):
                         seen.add(name)
                         out.append(q)

@@ -99,3 +99,24 @@ def test_gray_float_handles_16bit():
     img = np.array([[1000, 2000], [3000, 5000]], np.uint16)
     g = to_gray_float(img)
     assert g.dtype == np.float32 and g.min() == 0 and g.max() == pytest.approx(255)
+
+
+def test_discover_dataset_split(tmp_path):
+    import yaml
+
+    ds = tmp_path / "ds"
+    for name in ("train_000_visible", "test_000_visible", "test_001_thermal"):
+        (ds / "frames" / name).mkdir(parents=True)
+        cv2.imwrite(str(ds / "frames" / name / "000000.png"), _frames(1)[0])
+    seqs = [{"name": n, "split": n.split("_")[0]} for n in ("train_000_visible", "test_000_visible",
+                                                            "test_001_thermal")]
+    (ds / "dataset.yaml").write_text(yaml.safe_dump({"format": "omnitrack-dataset", "version": 1,
+                                                     "sequences": seqs}))
+    assert [p.name for p in discover_sources([ds], split="test")] == ["test_000_visible", "test_001_thermal"]
+    assert [p.name for p in discover_sources([ds], split="train")] == ["train_000_visible"]
+    assert len(discover_sources([ds])) == 3
+    seqs[0]["split"] = "test"
+    (ds / "dataset.yaml").write_text(yaml.safe_dump({"format": "omnitrack-dataset", "version": 1,
+                                                     "sequences": seqs}))
+    with pytest.raises(InputDataError, match="no 'train' sequences"):
+        discover_sources([ds], split="train")
