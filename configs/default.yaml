@@ -67,7 +67,7 @@ extract_features:  # Positive and negative training windows and the descriptor c
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
   name: ''  # models/<name>/; empty = the features name
   c_grid: [0.001, 0.01, 0.1, 1.0]  # candidate C values, chosen by cross-validation
-  cv_folds: 5  # folds of the C cross-validation
+  cv_folds: 3  # folds of the C cross-validation (stratified)
   hard_negative_rounds: 2  # rounds of mining false positives on person-free regions of training frames
   hard_negatives_per_round: 4000  # cap on mined windows added per round
   platt_holdout: 0.2  # fraction of samples held out to fit the Platt sigmoid

@@ -15,7 +15,7 @@ class SvmConfig:
 
     name: str = ""  # models/<name>/; empty = the features name
     c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)  # candidate C values, chosen by cross-validation
-    cv_folds: int = 5  # folds of the C cross-validation
+    cv_folds: int = 3  # folds of the C cross-validation (stratified)
     hard_negative_rounds: int = 2  # rounds of mining false positives on person-free regions of training frames
     hard_negatives_per_round: int = 4000  # cap on mined windows added per round
     platt_holdout: float = 0.2  # fraction of samples held out to fit the Platt sigmoid
