@@ -44,6 +44,7 @@ calibrate:  # Camera calibration from checkerboards, or mirror-rim detection for
   outlier_min_px: 2.0  # ... but never those with a residual below this many pixels
   degrees: [3, 4, 5]  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
   cv_folds: 3  # folds (over views) of the Scaramuzza degree selection
+  heldout_folds: 5  # folds over views of --model auto's held-out comparison; 0 = leave-one-view-out
 
 extract_features:  # Positive and negative training windows and the descriptor computed on them.
   descriptor: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (the panorama + OpenCV HOG baseline)

@@ -26,6 +26,7 @@ def main(argv=None):
     from omnitrack.camera import MeiCamera
     from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, calibrate_corners, synthetic
     from omnitrack.config.calibrate import CalibrateConfig
+    from omnitrack.stages.calibrate import HELDOUT_FOLDS
 
     cfg = CalibrateConfig()
 
@@ -36,18 +37,24 @@ def main(argv=None):
                                   distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
     rows = []
     for name, fn in (("mei", lambda: fit_mei(cs, cfg, cfg.fit_skew)), ("scaramuzza", lambda: fit_scaramuzza(cs, cfg)),
-                     ("auto (mei, mei+skew, scaramuzza + leave-one-view-out)", lambda: calibrate_corners(cs, cfg)[0])):
-        t = time.perf_counter()
+                     ("auto (mei, mei+skew, scaramuzza + leave-one-view-out)", lambda: calibrate_corners(cs, cfg)[0]),
+                     (f"auto, {HELDOUT_FOLDS}-fold held-out (the stage's setting)",
+                      lambda: calibrate_corners(cs, cfg, heldout_folds=HELDOUT_FOLDS)[0])):
+        t, c = time.perf_counter(), time.process_time()
         fit = fn()
-        dt = time.perf_counter() - t
+        dt, dc = time.perf_counter() - t, time.process_time() - c
         mx, rms = synthetic.ray_error_deg(true, fit.camera)
-        rows.append((name, dt, fit.model, fit.rms, rms, mx))
-        print(f"{name}: {dt:.2f} s, rms {fit.rms:.4f} px, ray err rms {rms:.4f} deg, max {mx:.4f} deg", flush=True)
+        rows.append((name, dt, dc, fit.model, fit.rms, rms, mx))
+        print(f"{name}: {dt:.2f} s wall, {dc:.2f} s CPU, rms {fit.rms:.4f} px, ray err rms {rms:.4f} deg, max {mx:.4f} deg", flush=True)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     lines = [f"# calibrate benchmark: {a.boards} synthetic 9x6 boards, 1024x768, sigma 0.2 px, one BLAS thread", "",
-             "| fit | time (s) | model | RMS (px) | ray error RMS (deg) | ray error max (deg) |", "|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {dt:.2f} | {m} | {r:.4f} | {er:.4f} | {em:.4f} |" for n, dt, m, r, er, em in rows]
+             f"Load average at the start: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (the CPU time is the "
+             "one-core figure; the wall time grows with the machine's load).", "",
+             "| fit | wall (s) | CPU (s) | model | RMS (px) | ray error RMS (deg) | ray error max (deg) |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {n} | {dt:.2f} | {dc:.2f} | {m} | {r:.4f} | {er:.4f} | {em:.4f} |"
+              for n, dt, dc, m, r, er, em in rows]
     out.write_text("\n".join(lines) + "\n")
     print(f"written {out}")
 

@@ -27,6 +27,7 @@ class CalibrateConfig:
     outlier_min_px: float = 2.0  # ... but never those with a residual below this many pixels
     degrees: tuple[int, ...] = (3, 4, 5)  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
     cv_folds: int = 3  # folds (over views) of the Scaramuzza degree selection
+    heldout_folds: int = 5  # folds over views of --model auto's held-out comparison; 0 = leave-one-view-out
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -38,6 +39,9 @@ class CalibrateConfig:
             raise ConfigError(f"config key 'calibrate.mount': {self.mount!r} is not one of ceiling, floor")
         if not self.degrees or any(d < 2 or d > 8 for d in self.degrees):
             raise ConfigError(f"config key 'calibrate.degrees': {list(self.degrees)} must be degrees in 2..8")
+        if self.heldout_folds == 1 or self.heldout_folds < 0:
+            raise ConfigError(f"config key 'calibrate.heldout_folds': {self.heldout_folds} must be 0 "
+                              f"(leave-one-view-out) or >= 2")
         if self.cv_folds < 2:
             raise ConfigError(f"config key 'calibrate.cv_folds': {self.cv_folds} must be >= 2")
         if self.robust_scale_px <= 0 or self.outlier_sigmas <= 0 or self.outlier_min_px < 0:

@@ -284,3 +284,55 @@ def test_own_corners_match_ocamcalib_on_fisheye1_view5(shared_data):
     assert pts is not None and np.all(np.isfinite(pts)), how
     dist = np.min(np.linalg.norm(ref.image_points[:, None] - pts[None], axis=2), axis=1)
     assert np.max(dist) < 0.2
+
+
+def test_rim_prefers_texture_boundary_over_outer_housing_edge():
+    """A textured mirror disc (r = 210) inside a flat dark housing whose outer edge (r = 300) meets a bright
+    surround: the stronger, outer housing edge must not be taken for the rim."""
+    h, w = 720, 720
+    yy, xx = np.mgrid[0:h, 0:w]
+    r = np.hypot(xx - 352.4, yy - 366.1)
+    rng = np.random.default_rng(1)
+    scene = 140.0 + 60.0 * np.sign(np.sin(xx / 7.0) * np.sin(yy / 9.0)) + rng.normal(scale=5.0, size=(h, w))
+    img = np.where(r < 210.0, scene, np.where(r < 300.0, 20.0, 250.0)) + rng.normal(scale=2.0, size=(h, w))
+    det = rim.detect_rim(img.astype(np.float32))
+    assert math.hypot(det["centre"][0] - 352.4, det["centre"][1] - 366.1) < 1.0
+    assert abs(det["r_max"] - 210.0) < 2.0
+
+
+def test_rim_pyomniunwarp_v02_radius(shared_data):
+    """v0.2: the mirror (author's ROI max radius 600 px), not the 883 px housing edge."""
+    img = rim.mean_frame(shared_data / "pyomniunwarp-catadioptric/v0.2/example.jpg")
+    det = rim.detect_rim(img)
+    assert abs(det["r_max"] - 600.0) / 600.0 < 0.02
+
+
+def test_horner_and_pose_refine_match_references(rng):
+    a = rng.normal(size=6)
+    x = rng.uniform(0, 3, size=50)
+    assert np.allclose(scaramuzza_fit._horner(x, a), np.polynomial.polynomial.polyval(x, a), rtol=1e-13, atol=1e-12)
+    # the Gauss-Newton pose fit of the held-out views reaches MINPACK's optimum
+    true, cs = _synthetic(6, 3)
+    data = bundle.Data.from_views(cs.views)
+    fit = fit_mei(cs, CFG, False)
+    intr = fit.solution.intr * (1 + 1e-3)  # intrinsics of a slightly different fold
+    for v in range(3):
+        d1 = data.subset([v])
+        _, r_ref = bundle.fit_pose(mei_fit.project, intr, fit.solution.poses[v], d1)
+        _, _, r = bundle.refine(mei_fit.project, intr, fit.solution.poses[v:v + 1], d1, np.zeros(len(intr), bool))
+        assert abs(np.sum(r ** 2) - np.sum(r_ref ** 2)) <= 1e-9 * np.sum(r_ref ** 2)
+
+
+def test_auto_kfold_heldout_protocol():
+    from omnitrack.camera.calibrate import calibrate_corners
+
+    true, cs = _synthetic(10, 4)
+    best, fits = calibrate_corners(cs, CalibrateConfig(degrees=(3, 4)), heldout_folds=5)
+    assert set(fits) == {"mei", "mei+skew", "scaramuzza"}
+    for f in fits.values():
+        assert f.extra["heldout_protocol"] == "5-fold over views"
+        # held out errors exceed the fit's own error (the views were not seen) and every view was held out once
+        assert f.heldout_rms > f.rms and np.all(np.isfinite(f.heldout_per_view))
+    assert best.heldout_rms == min(f.heldout_rms for f in fits.values())
+    # the skew-free start gives the skew fit at least the skew-free optimum
+    assert fits["mei+skew"].rms <= fits["mei"].rms + 1e-9

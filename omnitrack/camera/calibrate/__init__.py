@@ -78,31 +78,50 @@ def _limit_threads():
         return contextlib.nullcontext()
 
 
-def fit_mei(cs: CornerSet, cfg, fit_skew: bool, heldout: bool = False) -> FitResult:
+def _folds(n_views: int, heldout_folds: int | None) -> list[list[int]]:
+    from . import bundle
+
+    k = n_views if not heldout_folds else min(int(heldout_folds), n_views)
+    return bundle.make_folds(n_views, k)
+
+
+def _protocol(heldout: bool, n_views: int, heldout_folds: int | None) -> dict:
+    if not heldout:
+        return {}
+    k = len(_folds(n_views, heldout_folds))
+    return {"heldout_protocol": "leave-one-view-out" if k == n_views else f"{k}-fold over views"}
+
+
+def fit_mei(cs: CornerSet, cfg, fit_skew: bool, heldout: bool = False, init: "FitResult | None" = None,
+            heldout_folds: int | None = None) -> FitResult:
     """Mei fit of ``cs`` with the ``calibrate`` config section ``cfg`` (robust settings, mount, height); the skew is
-    free when ``fit_skew``. ``heldout`` adds leave-one-view-out errors."""
+    free when ``fit_skew``. ``heldout`` adds held-out errors (``heldout_folds``-fold over views; None or 0 =
+    leave-one-view-out). ``init``: a Mei fit of the same corners to
+    start from (the skew-free fit as the start of the skew-estimating one: the same robust refinement, fewer steps)."""
     from . import bundle, mei_fit
 
     data = Data.from_views(cs.views)
+    start = None if init is None else (init.solution.intr.copy(), init.solution.poses.copy())
     with _limit_threads():
-        sol = mei_fit.fit(data, cs.image_size, bundle.Robust.from_config(cfg), bool(fit_skew))
-        ho = bundle.heldout(mei_fit.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
+        sol = mei_fit.fit(data, cs.image_size, bundle.Robust.from_config(cfg), bool(fit_skew), init=start)
+        ho = bundle.heldout(mei_fit.project, sol, data, _folds(data.n_views, heldout_folds)) \
             if heldout else (None, None)
     cam = mei_fit.to_camera(sol, cs.image_size, mount=cfg.mount, height_m=cfg.height_m)
     return FitResult("mei", cam, sol, data, list(cs.views), list(mei_fit.NAMES), sol.intr.copy(), sol.intr_std(),
-                     ho[0], ho[1], {"fit_skew": bool(fit_skew)})
+                     ho[0], ho[1], {"fit_skew": bool(fit_skew), **_protocol(heldout, data.n_views, heldout_folds)})
 
 
-def fit_scaramuzza(cs: CornerSet, cfg, heldout: bool = False) -> FitResult:
+def fit_scaramuzza(cs: CornerSet, cfg, heldout: bool = False, heldout_folds: int | None = None) -> FitResult:
     """Scaramuzza fit of ``cs`` with the ``calibrate`` config section ``cfg`` (robust settings, candidate
-    ``degrees``, ``cv_folds``); ``heldout`` adds leave-one-view-out errors."""
+    ``degrees``, ``cv_folds``); ``heldout`` adds held-out errors (``heldout_folds``-fold over views; None or 0 =
+    leave-one-view-out)."""
     from . import bundle, scaramuzza_fit
 
     data = Data.from_views(cs.views)
     with _limit_threads():
         model, sol, cv = scaramuzza_fit.fit(data, cs.image_size, bundle.Robust.from_config(cfg),
                                             tuple(int(d) for d in cfg.degrees), int(cfg.cv_folds))
-        ho = bundle.heldout(model.project, sol, data, bundle.make_folds(data.n_views, data.n_views)) \
+        ho = bundle.heldout(model.project, sol, data, _folds(data.n_views, heldout_folds)) \
             if heldout else (None, None)
     cam = scaramuzza_fit.to_camera(model, sol, cs.image_size, mount=cfg.mount, height_m=cfg.height_m)
     names = ["cx", "cy", "c", "d", "e"] + [f"a{k}" for k in model.powers]
@@ -112,16 +131,19 @@ def fit_scaramuzza(cs: CornerSet, cfg, heldout: bool = False) -> FitResult:
         scale[5 + i] = model.S ** (1 - k)
     return FitResult("scaramuzza", cam, sol, data, list(cs.views), names, sol.intr * scale, sol.intr_std() * scale,
                      ho[0], ho[1], {"degree": model.degree,
-                                    "degree_validation_rms_px": {str(k): v for k, v in cv.items()}})
+                                    "degree_validation_rms_px": {str(k): v for k, v in cv.items()},
+                                    **_protocol(heldout, data.n_views, heldout_folds)})
 
 
-def calibrate_corners(cs: CornerSet, cfg) -> tuple[FitResult, dict[str, FitResult]]:
+def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> tuple[FitResult, dict[str, FitResult]]:
     """Calibrate from detected corners with the ``calibrate`` config section ``cfg`` → (the chosen fit, every fit
     made by name).
 
     ``cfg.model = "mei"`` fits Mei (skew free iff ``cfg.fit_skew``), ``"scaramuzza"`` the polynomial model;
-    ``"auto"`` fits Mei with s = 0, Mei with the skew free and Scaramuzza, each with leave-one-view-out errors,
+    ``"auto"`` fits Mei with s = 0, Mei with the skew free and Scaramuzza, each with held-out errors,
     and keeps the lowest held-out RMS (so the skew is only kept when it generalises to unseen views).
+    ``heldout_folds``: folds over views of that comparison (None or 0 = leave-one-view-out; k folds need k refits
+    per model instead of one per view). The skew-free Mei fit seeds the fit with the skew free.
     """
     if len(cs.views) < MIN_VIEWS:
         raise InputDataError(f"only {len(cs.views)} usable board view(s); calibration needs at least {MIN_VIEWS} — "
@@ -137,9 +159,10 @@ def calibrate_corners(cs: CornerSet, cfg) -> tuple[FitResult, dict[str, FitResul
         r = fit_scaramuzza(cs, cfg)
         return r, {"scaramuzza": r}
     if model == "auto":
-        fits = {"mei": fit_mei(cs, cfg, False, heldout=True),
-                "mei+skew": fit_mei(cs, cfg, True, heldout=True),
-                "scaramuzza": fit_scaramuzza(cs, cfg, heldout=True)}
+        mei = fit_mei(cs, cfg, False, heldout=True, heldout_folds=heldout_folds)
+        fits = {"mei": mei,
+                "mei+skew": fit_mei(cs, cfg, True, heldout=True, init=mei, heldout_folds=heldout_folds),
+                "scaramuzza": fit_scaramuzza(cs, cfg, heldout=True, heldout_folds=heldout_folds)}
         best = min(fits.values(), key=lambda f: (f.heldout_rms if np.isfinite(f.heldout_rms) else np.inf))
         return best, fits
     raise UsageError(f"--model {model!r} is not a board model; use mei, scaramuzza or auto (annulus needs frames)")

@@ -18,6 +18,8 @@ squares (Levenberg–Marquardt), which is what the reprojection RMS measures. Wi
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass
 from typing import Callable
 
@@ -190,9 +192,10 @@ def _grouped_jac(fun, x, n_intr_free, n_views, f0=None):
 
 
 def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, free, robust: Robust | None,
-           fit_poses: bool = True, max_nfev: int = 200) -> Solution:
+           fit_poses: bool = True, max_nfev: int = 200, tol: float = 1e-12) -> Solution:
     """Bundle-adjust ``intr0`` (entries where ``free``; None = all) and all ``poses0`` on ``data``; see the module
-    docstring. ``robust = None`` is plain least squares on every point."""
+    docstring. ``robust = None`` is plain least squares on every point. ``tol`` is the final pass's ftol/xtol/gtol
+    (a looser value suffices for warm-started refits whose only use is a held-out error)."""
     from scipy.optimize import least_squares
 
     intr0 = np.asarray(intr0, dtype=np.float64)
@@ -249,7 +252,7 @@ def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, 
     jac = lambda x_: _grouped_jac(fun, x_, nf, nv)  # noqa: E731
     if d_in.obs.size >= x.size:
         res = least_squares(fun, x, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev * 5,
-                            ftol=1e-12, xtol=1e-12, gtol=1e-12)
+                            ftol=tol, xtol=tol, gtol=tol)
         x = res.x
         nfev += res.nfev
     J = jac(x)
@@ -258,9 +261,10 @@ def adjust(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, 
     return Solution(intr, poses.copy(), rall, inl, J, free, nfev)
 
 
-def fit_pose(project: Project, intr: np.ndarray, pose0: np.ndarray, data: Data) -> tuple[np.ndarray, np.ndarray]:
+def fit_pose(project: Project, intr: np.ndarray, pose0: np.ndarray, data: Data,
+             tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray]:
     """Only the pose of a single-view ``data`` (intrinsics fixed, plain least squares) → (pose (6,), residuals)."""
-    sol = adjust(project, intr, pose0.reshape(1, 6), data, free=np.zeros(len(intr), bool), robust=None)
+    sol = adjust(project, intr, pose0.reshape(1, 6), data, free=np.zeros(len(intr), bool), robust=None, tol=tol)
     return sol.poses[0], sol.residuals
 
 
@@ -303,22 +307,84 @@ def make_folds(n_views: int, k: int) -> list[list[int]]:
     return [list(range(i, n_views, k)) for i in range(k)]
 
 
-def heldout(project: Project, sol: Solution, data: Data, folds: list[list[int]]) -> tuple[float, np.ndarray]:
+HELDOUT_TOL = 1e-9  # ftol/xtol/gtol of the warm-started held-out refits (the error is reported to 1e-4 px)
+POSE_ITERS = 10  # at most this many damped Gauss-Newton steps of a single-view pose fit (well conditioned: 3-4)
+
+
+def refine(project: Project, intr0: np.ndarray, poses0: np.ndarray, data: Data, free,
+           iters: int = POSE_ITERS, tol: float = 1e-12) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Plain least squares of ``intr0`` (entries where ``free``) and ``poses0`` on ``data`` by damped Gauss-Newton
+    on the column-scaled Jacobian, from a *warm* start; stops when the relative cost decrease falls below ``tol``.
+    Cheap for well-conditioned problems (a single view's pose with fixed intrinsics); the joint intrinsics problem
+    has a curved ξ-f-k1 valley and is left to :func:`adjust`. → (intr, poses, residuals (N, 2))."""
+    intr0 = np.asarray(intr0, dtype=np.float64)
+    free = np.asarray(free, bool)
+    nf = int(free.sum())
+    poses0 = np.asarray(poses0, dtype=np.float64).reshape(-1, 6)
+    nv = len(poses0)
+
+    def unpack(x):
+        intr = intr0.copy()
+        intr[free] = x[:nf]
+        return intr, x[nf:].reshape(-1, 6)
+
+    def fun(x):
+        intr, poses = unpack(x)
+        r = (project(intr, camera_points(poses, data), data.obs) - data.obs).ravel()
+        return np.where(np.isfinite(r), r, 1e3)
+
+    fun.rows_of_view = np.repeat(data.view, 2)
+    x = np.concatenate([intr0[free], poses0.ravel()])
+    r = fun(x)
+    cost = float(r @ r)
+    lam = 0.0
+    for _ in range(iters):
+        J = _grouped_jac(fun, x, nf, nv, f0=r)
+        sc = np.linalg.norm(J, axis=0)
+        sc = np.where(sc > 0, sc, 1.0)
+        Js = J / sc  # column-scaled: the coupled intrinsics (ξ, f, k1) make the raw system badly conditioned
+        improved = False
+        for _ in range(8):
+            # damped step as an augmented least-squares problem (no squared condition number)
+            A = Js if lam == 0.0 else np.vstack([Js, math.sqrt(lam) * np.eye(Js.shape[1])])
+            b = -r if lam == 0.0 else np.concatenate([-r, np.zeros(Js.shape[1])])
+            step = np.linalg.lstsq(A, b, rcond=None)[0] / sc
+            xn = x + step
+            rn = fun(xn)
+            cn = float(rn @ rn)
+            if cn <= cost:
+                improved = True
+                break
+            lam = 1e-4 if lam == 0.0 else lam * 10.0
+        if not improved:
+            break
+        rel = (cost - cn) / max(cost, 1e-300)
+        x, r, cost = xn, rn, cn
+        lam = 0.0 if lam <= 1e-4 else lam / 10.0
+        if rel < tol:
+            break
+    intr, poses = unpack(x)
+    return intr, poses.copy(), r.reshape(-1, 2)
+
+
+def heldout(project: Project, sol: Solution, data: Data, folds: list[list[int]],
+            tol: float = HELDOUT_TOL) -> tuple[float, np.ndarray]:
     """Held-out reprojection error: for each fold, refit intrinsics + the other views' poses (warm-started from
     ``sol``, least squares on ``sol``'s inliers), then fit only the held-out views' poses with those intrinsics
-    and measure them. Returns (Euclidean RMS over all held-out points, per-view held-out RMS (V,))."""
+    (:func:`refine`) and measure them. Returns (Euclidean RMS over all held-out points, per-view held-out RMS (V,))."""
     per_view = np.full(data.n_views, np.nan)
     sq, n = 0.0, 0
+    no_intr = np.zeros(len(sol.intr), bool)
     for hold in folds:
         keep = [v for v in range(data.n_views) if v not in hold]
         if len(keep) < 2:
             continue
         inl_keep = sol.inliers[np.isin(data.view, keep)]
         d_keep = data.subset(keep).point_subset(inl_keep)
-        s_keep = adjust(project, sol.intr, sol.poses[keep], d_keep, free=sol.free, robust=None)
+        intr_k = adjust(project, sol.intr, sol.poses[keep], d_keep, free=sol.free, robust=None, tol=tol).intr
         for v in hold:
             d1 = data.subset([v])
-            _, r = fit_pose(project, s_keep.intr, sol.poses[v], d1)
+            _, _, r = refine(project, intr_k, sol.poses[v:v + 1], d1, no_intr)
             e2 = np.sum(np.where(np.isfinite(r), r, 1e3) ** 2, axis=1)
             per_view[v] = float(np.sqrt(np.mean(e2)))
             sq += float(np.sum(e2))

@@ -79,13 +79,16 @@ def initialise(data: Data, image_size, n_gamma: int = 40, keep: int = 2) -> list
     return [(i, p) for _, i, p in scored[:keep]]
 
 
+SCREEN_NFEV = 30  # function evaluations of the plain least-squares pass that screens the starts
+
+
 def fit(data: Data, image_size, robust: "bundle.Robust | None", fit_skew: bool,
         init: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
     """Full Mei calibration of ``data``; returns the best :class:`bundle.Solution` (intrinsics layout ``NAMES``)."""
     free = np.ones(N_INTR, bool)
     free[NAMES.index("s")] = bool(fit_skew)
     starts = [init] if init is not None else initialise(data, image_size)
-    best = None
+    prepared = []
     for intr0, poses0 in starts:
         # per-view poses first with the start intrinsics (cheap, makes the joint problem well started)
         intr0 = np.asarray(intr0, float)
@@ -93,7 +96,19 @@ def fit(data: Data, image_size, robust: "bundle.Robust | None", fit_skew: bool,
         if init is None:
             for v in range(data.n_views):
                 d1 = data.subset([v])
-                poses0[v], _ = bundle.fit_pose(project, intr0, poses0[v], d1)
+                poses0[v], _ = bundle.fit_pose(project, intr0, poses0[v], d1, tol=1e-6)
+        prepared.append((intr0, poses0))
+    if len(prepared) > 1:
+        # screen the starts with a short plain least-squares pass; only the best gets the full robust refinement
+        screened = []
+        for intr0, poses0 in prepared:
+            s0 = bundle.adjust(project, intr0, poses0, data, free, None, max_nfev=SCREEN_NFEV, tol=1e-6)
+            e = np.where(np.isfinite(s0.residuals), s0.residuals, 1e3)
+            screened.append((float(np.median(np.hypot(e[:, 0], e[:, 1]))), s0.intr, s0.poses))
+        screened.sort(key=lambda t: t[0])
+        prepared = [(i, p) for _, i, p in screened[:1]]
+    best = None
+    for intr0, poses0 in prepared:
         sol = bundle.adjust(project, intr0, poses0, data, free, robust)
         if not np.all(np.isfinite(sol.residuals)):
             continue

@@ -41,7 +41,8 @@ def build_report(chosen, fits: dict, failed: dict[str, str], image_size, source:
             "robust_loss": loss, "rms_px": chosen.rms, "mean_px": float(np.mean(e)), "max_px": float(np.max(e)),
             "n_views_used": len(chosen.views), "n_views_failed": len([v for v in views if not v["found"]]),
             "views": views, "fits": {k: fit_summary(f) for k, f in fits.items()},
-            "selection": ("lowest leave-one-view-out RMS" if len(fits) > 1 else "requested model")}
+            "selection": (f"lowest held-out RMS ({chosen.extra.get('heldout_protocol', 'leave-one-view-out')})"
+                          if len(fits) > 1 else "requested model")}
 
 
 def save_report(path, report: dict) -> Path:
@@ -98,7 +99,7 @@ def write_error_plot(path: Path, fits: dict) -> Path:
     ax.set_xticks(x + 0.4 - width / 2)
     ax.set_xticklabels(names, rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("reprojection RMS per view (px)")
-    ax.set_title("per-view error (dots: leave-one-view-out)")
+    ax.set_title("per-view error (dots: held out)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     with atomic_path(path) as tmp:

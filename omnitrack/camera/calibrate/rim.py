@@ -1,11 +1,14 @@
 """Mirror-rim mode: the circular mirror boundary and the blind centre disc from ordinary frames (no board).
 
 1. **Mean frame**: the temporal mean of up to ``MAX_FRAMES`` frames (moving people blur away, the fixed rim stays).
-2. **Edge points**: the mean frame is smoothed, the gradient's radial component about a provisional centre is sampled
-   along ``N_RAYS`` rays; on each ray the outermost strong edge (``|∂I/∂r|`` above the ``EDGE_QUANTILE`` of the
-   ray's values and a fraction of the global maximum) is the rim candidate.
-3. **Robust circle**: RANSAC on three-point circles (inlier band ``RANSAC_TOL_PX``), then algebraic (Kåsa)
-   least squares on the inliers, then the rays are re-cast from the new centre and the fit repeated.
+2. **Texture step**: the mirrored scene has high local texture (box-averaged gradient energy), the housing or a
+   plain background low texture. About the current centre, the coarse rim radius maximises log(texture inside /
+   texture outside) of the median-over-angles profile (in-frame samples only, so a rim that leaves the frame is
+   judged on the arc that is visible). This skips stronger edges further out (the housing's outer edge).
+3. **Edge points + robust circle**: on ``N_RAYS`` rays whose search window (``RIM_WINDOW`` about the coarse radius)
+   is entirely in the frame, the strongest radial intensity edge of the image's dominant polarity; RANSAC on
+   three-point circles (inlier band ``RANSAC_TOL_PX``), Kåsa least squares on the inliers; the centre is iterated
+   (``RIM_ITERS`` rounds) and the fit's inlier residual RMS is reported.
 4. **Blind disc**: the same on the strongest radial edge inside ``INNER_MAX_FRAC`` of the rim radius, the circle's
    centre constrained near the rim centre; no consistent circle → ``r_min = 0``.
 """
@@ -27,6 +30,11 @@ RANSAC_ITERS = 400
 RANSAC_TOL_PX = 3.0
 INNER_MAX_FRAC = 0.5  # the blind disc lies inside this fraction of the rim radius
 INNER_MIN_INLIERS = 0.3  # fraction of the rays that must agree on the blind disc
+TEXTURE_BOX = 9  # px, box of the local texture energy (mirrored scene vs housing / plain background)
+STEP_BAND = 0.12  # texture bands each side of a candidate rim radius, as a fraction of the radius ...
+STEP_GAP = 0.015  # ... leaving out this fraction each side (the rim edge itself)
+RIM_WINDOW = (0.85, 1.12)  # per-ray edge search window about the coarse texture-step radius
+RIM_ITERS = 5  # centre re-estimation rounds
 
 
 def mean_frame(path) -> np.ndarray:
@@ -163,27 +171,107 @@ def fit_circle_ransac(pts: np.ndarray, rng: np.random.Generator, tol: float = RA
     return c, best_inl
 
 
+def texture_map(img: np.ndarray) -> np.ndarray:
+    """Local texture energy: the gradient magnitude (σ = 1 px smoothing) box-averaged over ``TEXTURE_BOX`` px.
+    High on the mirrored scene, low on the housing and on a plain background."""
+    import cv2
+
+    sm = cv2.GaussianBlur(np.asarray(img, np.float32), (0, 0), 1.0)
+    gm = cv2.magnitude(cv2.Sobel(sm, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(sm, cv2.CV_32F, 0, 1, ksize=3))
+    return cv2.blur(gm, (TEXTURE_BOX, TEXTURE_BOX))
+
+
+def _polar(img, centre, r, n_rays=N_RAYS):
+    """Samples of ``img`` on ``n_rays`` rays × radii ``r`` about ``centre`` → (values, inside-frame mask, xs, ys)."""
+    th = np.linspace(0, 2 * math.pi, n_rays, endpoint=False)
+    ct, st = np.cos(th)[:, None], np.sin(th)[:, None]
+    xs = centre[0] + r[None] * ct
+    ys = centre[1] + r[None] * st
+    h, w = img.shape
+    inside = (xs >= 1) & (xs <= w - 2) & (ys >= 1) & (ys <= h - 2)
+    return _sample(img, xs, ys), inside, xs, ys
+
+
+def texture_step_radius(T: np.ndarray, centre, r_lo: float, r_hi: float) -> tuple[float, float]:
+    """Coarse rim radius about ``centre``: the radius that maximises log(texture inside / texture outside) of the
+    median-over-angles texture profile, each side a band of ``STEP_BAND`` × r (a gap of ``STEP_GAP`` × r on each side
+    of the candidate skips the edge itself) → (radius, log contrast). Only in-frame samples count, so a rim that
+    leaves the frame on some angles is judged on the others."""
+    r = np.arange(max(2.0, r_lo), r_hi, 1.0)
+    vals, inside, _, _ = _polar(T, centre, r, N_RAYS // 4)
+    vals = np.where(inside, vals, np.nan)
+    ok = inside.sum(axis=0) >= 8
+    prof = np.full(r.size, np.nan)
+    prof[ok] = np.nanmedian(vals[:, ok], axis=0)
+    best = (float("nan"), -np.inf)
+    for i, rr in enumerate(r):
+        a, g = max(6, int(STEP_BAND * rr)), max(2, int(STEP_GAP * rr))
+        if i - a < 0 or i + a >= r.size:
+            continue
+        tin, tout = prof[i - a:i - g], prof[i + g:i + a]
+        if np.isnan(tin).mean() > 0.5 or np.isnan(tout).mean() > 0.5:
+            continue
+        c = math.log((np.nanmean(tin) + 1e-3) / (np.nanmean(tout) + 1e-3))
+        if c > best[1]:
+            best = (float(rr), c)
+    return best
+
+
+def _rim_edges(img_sm, centre, r0: float):
+    """Per ray, the strongest radial intensity edge within ``RIM_WINDOW`` of the coarse radius ``r0``, with one
+    polarity for the whole image (the sign that wins the median over rays) → edge points (M, 2)."""
+    r = np.arange(RIM_WINDOW[0] * r0, RIM_WINDOW[1] * r0, 0.5)
+    vals, inside, xs, ys = _polar(img_sm, centre, r)
+    d = np.gradient(vals, axis=1)  # ∂I/∂r along each ray
+    full = inside.all(axis=1)  # only rays whose window is entirely in the frame
+    if full.sum() < 8:
+        return np.zeros((0, 2))
+    d, xs, ys = d[full], xs[full], ys[full]
+    k_abs = np.argmax(np.abs(d), axis=1)
+    sign = np.sign(np.median(d[np.arange(len(d)), k_abs]))
+    k = np.argmax(sign * d, axis=1)
+    strong = (sign * d)[np.arange(len(d)), k] > 0
+    idx = np.nonzero(strong)[0]
+    return np.stack([xs[idx, k[idx]], ys[idx, k[idx]]], axis=1)
+
+
 def detect_rim(img: np.ndarray, seed: int = 0) -> dict:
-    """Rim circle and blind disc of a mean frame → dict(centre, r_max, r_min, inlier fractions)."""
+    """Rim circle and blind disc of a mean frame → dict(centre, r_max, r_min, inlier fractions).
+
+    The mirror boundary is where the mirrored scene (high local texture) gives way to the housing or a plain
+    background (low texture): a coarse radius from the texture step about the current centre, then per-ray edges
+    near it with one polarity per image, then a RANSAC circle on the in-frame arc; the centre is iterated."""
+    import cv2
+
     img = np.asarray(img, dtype=np.float32)
     h, w = img.shape
-    gx, gy = _radial_gradient(img)
-    gmax = float(np.quantile(np.hypot(gx, gy), 0.999))
+    T = texture_map(img)
+    sm = cv2.GaussianBlur(img, (0, 0), 2.0)
     rng = np.random.default_rng(seed)
     centre = ((w - 1) / 2.0, (h - 1) / 2.0)
-    r_hi = math.hypot(w, h) / 2.0
-    circ = None
-    frac = 0.0
-    for _ in range(3):
-        pts = _ray_edges(gx, gy, centre, 0.2 * min(w, h) / 2.0, r_hi, True, gmax)
-        circ, inl = fit_circle_ransac(pts, rng)
-        if circ is None:
-            raise InputDataError("no circular mirror rim found in the frames (no consistent boundary edge); "
-                                 "check that the mirror/lens circle is visible, or write the annulus camera by hand")
-        frac = float(inl.sum()) / N_RAYS
+    diag = math.hypot(w, h) / 2.0
+    circ, frac, fit_rms = None, 0.0, float("nan")
+    for it in range(RIM_ITERS):
+        lo, hi = (0.15 * min(w, h) / 2.0, diag) if circ is None else (0.7 * circ[2], min(1.3 * circ[2], diag))
+        r0, contrast = texture_step_radius(T, centre, lo, hi)
+        if not np.isfinite(r0):
+            break
+        pts = _rim_edges(sm, centre, r0)
+        c_new, inl = fit_circle_ransac(pts, rng)
+        if c_new is None:
+            break
+        circ, frac = c_new, float(inl.sum()) / N_RAYS
+        fit_rms = float(np.sqrt(np.mean((np.hypot(pts[inl, 0] - circ[0], pts[inl, 1] - circ[1]) - circ[2]) ** 2)))
+        moved = math.hypot(circ[0] - centre[0], circ[1] - centre[1])
         centre = (circ[0], circ[1])
-        r_hi = min(circ[2] * 1.15, math.hypot(w, h) / 2.0)
+        if moved < 0.2 and it >= 1:
+            break
+    if circ is None:
+        raise InputDataError("no circular mirror rim found in the frames (no consistent boundary edge); "
+                             "check that the mirror/lens circle is visible, or write the annulus camera by hand")
     cx, cy, r_max = circ
+    gx, gy = _radial_gradient(img)
+    gmax = float(np.quantile(np.hypot(gx, gy), 0.999))
     # blind disc
     pts = _ray_edges(gx, gy, (cx, cy), 3.0, INNER_MAX_FRAC * r_max, False, gmax)
     inner, inl = fit_circle_ransac(pts, rng, centre_near=(cx, cy), centre_tol=0.05 * r_max)
@@ -193,7 +281,8 @@ def detect_rim(img: np.ndarray, seed: int = 0) -> dict:
         r_min = inner[2]
         frac_in = float(inl.sum()) / N_RAYS
     return {"centre": (float(cx), float(cy)), "r_max": float(r_max), "r_min": float(r_min),
-            "rim_inlier_fraction": frac, "disc_inlier_fraction": frac_in, "image_size": (w, h)}
+            "rim_inlier_fraction": frac, "rim_fit_rms_px": fit_rms, "disc_inlier_fraction": frac_in,
+            "image_size": (w, h)}
 
 
 def annulus_camera(path, mount="ceiling", height_m=None, seed: int = 0):
@@ -214,16 +303,25 @@ def annulus_camera(path, mount="ceiling", height_m=None, seed: int = 0):
     return cam, det
 
 
-def profile_radius(img: np.ndarray, centre, r_lo: float, r_hi: float) -> float:
-    """Independent reference for the rim radius: the radius of the steepest step of the median-over-angles radial
-    intensity profile about a known ``centre`` (used by the validation figures)."""
-    th = np.linspace(0, 2 * math.pi, N_RAYS, endpoint=False)
-    r = np.arange(r_lo, r_hi, 0.5)
-    xs = centre[0] + r[None] * np.cos(th)[:, None]
-    ys = centre[1] + r[None] * np.sin(th)[:, None]
+def profile_radius(img: np.ndarray, centre, r_lo: float, r_hi: float, kind: str = "intensity") -> float:
+    """Independent reference for the rim radius about a known ``centre`` (used by the validation figures): the radius
+    of the steepest step of the median-over-angles radial profile of the smoothed intensity (``kind="intensity"``),
+    or of the steepest fall of the texture energy (``kind="texture"``, for a rim against a bright, shaded
+    background where the intensity step is weak). Only in-frame samples count."""
     import cv2
 
-    sm = cv2.GaussianBlur(np.asarray(img, np.float32), (0, 0), 2.0)
-    prof = np.median(_sample(sm, xs, ys), axis=0)
-    d = np.abs(np.gradient(prof))
-    return float(r[int(np.argmax(d))])
+    r = np.arange(r_lo, r_hi, 0.5)
+    if kind == "texture":
+        src = texture_map(img)
+    elif kind == "intensity":
+        src = cv2.GaussianBlur(np.asarray(img, np.float32), (0, 0), 2.0)
+    else:
+        raise ValueError(f"profile kind {kind!r} is not intensity or texture")
+    vals, inside, _, _ = _polar(src, centre, r)
+    vals = np.where(inside, vals, np.nan)
+    ok = inside.sum(axis=0) >= 8
+    prof = np.full(r.size, np.nan)
+    prof[ok] = np.nanmedian(vals[:, ok], axis=0)
+    d = np.gradient(prof)
+    d = -d if kind == "texture" else np.abs(d)
+    return float(r[int(np.nanargmax(d))])

@@ -34,6 +34,18 @@ from .bundle import Data, Solution
 M_OCAM = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # OCamCalib frame → omnitrack frame
 
 
+NEWTON_ITERS = 12  # at most this many Newton steps for the image radius of a ray (from the observed radius: 3-5)
+NEWTON_TOL = 1e-13  # relative radius change that ends them
+
+
+def _horner(x: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Σ a_k x^k (ascending coefficients) by Horner's rule."""
+    out = np.full_like(x, a[-1])
+    for c in a[-2::-1]:
+        out = out * x + c
+    return out
+
+
 class Model:
     """Layout and projection of the Scaramuzza intrinsic vector ``[cx, cy, c, d, e, b0, b2, …, bN]``
     (cx = column = OCamCalib yc, cy = row = xc)."""
@@ -68,14 +80,18 @@ class Model:
         m_row, m_col = obs[:, 1] - cy, obs[:, 0] - cx
         rho = np.hypot((m_row - d * m_col) / det, (-e * m_row + c * m_col) / det)
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-            for _ in range(12):
-                h = Zo * rho - n * np.polynomial.polynomial.polyval(rho, a)
-                dh = Zo - n * np.polynomial.polynomial.polyval(rho, da)
-                rho = np.abs(rho - h / dh)
-            h = Zo * rho - n * np.polynomial.polynomial.polyval(rho, a)
+            for _ in range(NEWTON_ITERS):
+                h = Zo * rho - n * _horner(rho, a)
+                dh = Zo - n * _horner(rho, da)
+                new = np.abs(rho - h / dh)
+                done = not np.any(np.abs(new - rho) > NEWTON_TOL * (1.0 + rho))  # NaN counts as done
+                rho = new
+                if done:
+                    break
+            h = Zo * rho - n * _horner(rho, a)
             ok = np.abs(h) <= 1e-6 * np.maximum(1.0, np.abs(Zo) * rho) + 1e-9
             # the root must be a forward ray: (u, v, f) has the direction of (Xo, Yo, Zo)
-            ok &= np.polynomial.polynomial.polyval(rho, a) * Zo > 0
+            ok &= _horner(rho, a) * Zo > 0
             sx = np.where(n > 0, Xo / n, 0.0)
             sy = np.where(n > 0, Yo / n, 0.0)
         u, v = sx * rho, sy * rho
