@@ -64,6 +64,7 @@ extract_features:  # Positive and negative training windows and the descriptor c
   person_height_m: 1.7  # the standing adult of the neighbourhood mapping model, metres
   person_width_m: 0.5  # shoulder width of that adult, metres
   min_person_px: 24.0  # people shorter than this (radially, pixels) are not searched for
+  width_jitter: 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
 
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
   name: ''  # models/<name>/; empty = the features name
@@ -84,6 +85,11 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   radial_stride: 0.125  # scan step along the radius, as a fraction of the window's radial length
   angular_stride: 0.25  # scan step along the angle, as a fraction of the window's angular width
   frame_step: 1  # detect on every n-th frame
+  angular_factors: [0.85]  # angular-width factors of the scan windows, × the learnt width
+  refine_iou: 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off
+  width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
+  shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
+  cascade: true  # early rejection on a few block rows when the model carries a cascade
 
 track:
   tracker: polar-pf  # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)
@@ -117,6 +123,8 @@ track:
   obs_size_sigma: 0.2  # detection likelihood std of log scale
   obs_floor: 0.001  # likelihood floor (clutter / outlier term)
   kappa: 3.0  # sharpening exponent of the appearance posterior, p^κ
+  appearance_seen: 0.01  # with a matched detection: use the appearance only if the cloud's best P >= this
+  appearance_min: 0.9  # without one: update from the appearance alone if its best P >= this, else coast
   gate: 0.8  # association gate: normalised distance in person sizes
   gate_growth: 0.1  # gate widening per missed frame (lost tracks), person sizes
   gate_max: 3.0  # widest gate

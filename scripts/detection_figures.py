@@ -1,7 +1,7 @@
 """AP50 table of the detectors on a held-out synthetic test split: every method on the same frames.
 
     python scripts/detection_figures.py --dataset DATA --workspace WS [--methods ram-hog,ram-haar,ram-gradcode,unwrap-hog]
-        [--frame-step 2] [--out bench-results/detection.md]
+        [--frame-step 2] [--angular-factors 0.8,1,1.25] [--refine-iou 0.5] [--out bench-results/detection.md]
 
 Models come from WS/models/<method>/ (train them with extract-features --descriptor METHOD + train-svm). The test
 sequences are those of DATA's dataset.yaml with split: test (or every annotated sequence when there is no split).
@@ -28,6 +28,9 @@ def main(argv=None) -> int:
     ap.add_argument("--split", default="test")
     ap.add_argument("--threshold", type=float, default=None,
                     help="detect.threshold for the AP runs (default: the config's); AP ranks every detection kept")
+    ap.add_argument("--angular-factors", default=None,
+                    help="angular-width factors of the RAM scan, comma-separated (default: the detect config)")
+    ap.add_argument("--refine-iou", type=float, default=None, help="box refinement IoU (default: the detect config)")
     ap.add_argument("--out", type=Path, default=Path("bench-results/detection.md"))
     args = ap.parse_args(argv)
 
@@ -39,11 +42,16 @@ def main(argv=None) -> int:
     from omnitrack.io.annotations import Annotations
     from omnitrack.io.tables import read_detections
     from omnitrack.stages.detect import detect_sequence
-    from omnitrack.stages.extract_features import PENDING_FIELDS
+    from omnitrack.detect.scan import scan_settings
     from omnitrack.workspace import Workspace
 
     ws = Workspace(args.workspace)
     cfg = config.load(ws.config if ws.config.exists() else None)
+    scan = scan_settings(cfg.detect)
+    if args.angular_factors:
+        scan["angular_factors"] = tuple(float(v) for v in args.angular_factors.split(","))
+    if args.refine_iou is not None:
+        scan["refine_iou"] = args.refine_iou
     seqs = [s for s in read_dataset(args.dataset, split=args.split) if s.annotations is not None]
     groups = {"visible": lambda m: m == "visible", "thermal": lambda m: m.startswith("thermal"),
               "thermal-switched": lambda m: m == "thermal-switched", "all": lambda m: True}
@@ -62,7 +70,7 @@ def main(argv=None) -> int:
         for s in seqs:
             out_csv, out_meta = tmp / f"{method}-{s.name}.csv", tmp / f"{method}-{s.name}.json"
             t0 = time.perf_counter()
-            res = detect_sequence(str(s.source), str(s.camera), str(mdir), dcfg, PENDING_FIELDS, str(out_csv),
+            res = detect_sequence(str(s.source), str(s.camera), str(mdir), dcfg, scan, str(out_csv),
                                   str(out_meta))
             sec += time.perf_counter() - t0
             nfr += res["frames"]
@@ -76,7 +84,10 @@ def main(argv=None) -> int:
     lines = [f"# Detection AP50 on {args.dataset} ({args.split} split, every {args.frame_step}th frame)", "",
              f"Command: `python scripts/detection_figures.py --dataset {args.dataset} --workspace {args.workspace} "
              f"--methods {args.methods} --frame-step {args.frame_step}"
-             + (f" --threshold {args.threshold}" if args.threshold is not None else "") + "`", "",
+             + (f" --threshold {args.threshold}" if args.threshold is not None else "")
+             + (f" --angular-factors {args.angular_factors}" if args.angular_factors else "")
+             + (f" --refine-iou {args.refine_iou}" if args.refine_iou is not None else "") + "`", "",
+             f"Scan: {scan}", "",
              "| method | " + " | ".join(groups) + " | fps (whole stage) |",
              "|---|" + "---|" * (len(groups) + 1)]
     for m, row in table.items():

@@ -24,6 +24,11 @@ class DetectConfig:
     radial_stride: float = 0.125  # scan step along the radius, as a fraction of the window's radial length
     angular_stride: float = 0.25  # scan step along the angle, as a fraction of the window's angular width
     frame_step: int = 1  # detect on every n-th frame
+    angular_factors: tuple[float, ...] = (0.85,)  # angular-width factors of the scan windows, × the learnt width
+    refine_iou: float = 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off
+    width_search: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)  # after NMS each detection's width is re-scored at these factors
+    shift_search: tuple[float, ...] = (-0.1, 0.0, 0.1)  # ... jointly with centre shifts of these fractions of its width
+    cascade: bool = True  # early rejection on a few block rows when the model carries a cascade
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -32,6 +37,12 @@ class DetectConfig:
             raise ConfigError(f"config key 'detect.threshold': {self.threshold} not in [0, 1]")
         if not 0.0 < self.nms_iou < 1.0:
             raise ConfigError(f"config key 'detect.nms_iou': {self.nms_iou} not in (0, 1)")
+        if not self.angular_factors or any(f <= 0 for f in self.angular_factors):
+            raise ConfigError(f"config key 'detect.angular_factors': {list(self.angular_factors)} must be > 0")
+        if not self.width_search or any(f <= 0 for f in self.width_search):
+            raise ConfigError(f"config key 'detect.width_search': {list(self.width_search)} must be > 0")
+        if not 0.0 <= self.refine_iou < 1.0:
+            raise ConfigError(f"config key 'detect.refine_iou': {self.refine_iou} not in [0, 1)")
         if self.frame_step < 1:
             raise ConfigError(f"config key 'detect.frame_step': {self.frame_step} must be >= 1")
 

@@ -32,6 +32,7 @@ class FeaturesConfig:
     person_height_m: float = 1.7  # the standing adult of the neighbourhood mapping model, metres
     person_width_m: float = 0.5  # shoulder width of that adult, metres
     min_person_px: float = 24.0  # people shorter than this (radially, pixels) are not searched for
+    width_jitter: float = 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
 
     def __post_init__(self):
         if self.descriptor not in DESCRIPTORS:

@@ -56,6 +56,10 @@ class Detector:
                                     f"dimensions but the SVM has {len(model.w)}; retrain with omnitrack train-svm")
         return cls(path, model, doc, digest_obj([digest_file(svm), digest_file(spec)]))
 
+    def posterior(self, extractor, S, boxes):
+        """``(K,)`` Platt posterior of person polar boxes on integral histogram ``S`` (see :func:`posterior`)."""
+        return posterior(self, extractor, S, boxes)
+
 
 def resolve_model(ws, model: str, method: str) -> Path:
     """``detect.model``: empty → the workspace's ``models/<method>/`` if trained, else the shipped default (when
@@ -80,15 +84,34 @@ def resolve_model(ws, model: str, method: str) -> Path:
                                f"omnitrack extract-features DATASET --descriptor {method} && omnitrack train-svm")
 
 
-def build(det: Detector, cam, dcfg, pending: dict):
-    """The per-camera scanner of a loaded model on camera ``cam`` with the detect config section."""
+def size_params(det: Detector) -> dict:
+    """The person-size geometry a model was trained with (``person_height_m``, ``person_width_m``,
+    ``min_person_px``), read from its stored parameters so an old model keeps scanning with its own geometry
+    whatever the current config says. A model from before these were stored gets the config section's defaults
+    (``omnitrack.config.features``), which is what it was trained with."""
+    from dataclasses import fields
+
+    from ..config.features import FeaturesConfig
+
+    params = det.spec_doc.get("params") or {}
+    defaults = {f.name: f.default for f in fields(FeaturesConfig)}
+    return {k: float(params.get(k, defaults[k])) for k in ("person_height_m", "person_width_m", "min_person_px")}
+
+
+def build(det: Detector, cam, dcfg, pending: dict | None = None, *, scan: dict | None = None):
+    """The per-camera scanner of a loaded model on camera ``cam`` with the detect config section. The descriptor
+    geometry (cells, lattice, context) and the person-size model come from the model's stored spec, never from the
+    current config. ``pending`` is accepted for callers of the old signature and ignored. ``scan`` overrides the
+    detect config's scan fields (``omnitrack.detect.scan.SCAN_FIELDS``)."""
     from ..features.descriptors import DescriptorSpec
     from ..features.sampling import make_extractor
     from ..features.sizes import SizeModel
-    from .scan import RamDetector
+    from .scan import RamDetector, scan_settings
 
+    sc = {**scan_settings(dcfg), **(scan or {})}
     fs = DescriptorSpec.from_dict(det.spec_doc["feature_spec"])
-    sizes = SizeModel.from_camera(cam, pending["person_height_m"], pending["person_width_m"], pending["min_person_px"])
+    sp = size_params(det)
+    sizes = SizeModel.from_camera(cam, sp["person_height_m"], sp["person_width_m"], sp["min_person_px"])
     corr = (det.spec_doc.get("params") or {}).get("box_correction")
     if corr:
         sizes = sizes.scaled(corr["height"], corr["dtheta"])
@@ -103,4 +126,15 @@ def build(det: Detector, cam, dcfg, pending: dict):
                               nms_iou=dcfg.nms_iou)
     return RamDetector(ex, det.model, scale_steps=dcfg.scale_steps, scale_step=dcfg.scale_step,
                        radial_stride=dcfg.radial_stride, angular_stride=dcfg.angular_stride,
-                       threshold=dcfg.threshold, nms_iou=dcfg.nms_iou)
+                       threshold=dcfg.threshold, nms_iou=dcfg.nms_iou, aspects=sc["angular_factors"],
+                       refine_iou=sc["refine_iou"], cascade=bool(sc["cascade"]),
+                       width_search=tuple(sc["width_search"]), shift_search=tuple(sc["shift_search"]))
+
+
+def posterior(det: Detector, extractor, S, boxes):
+    """Platt posterior P(person | window) (K,) of the person polar boxes ``boxes (K, 4)`` on a frame's integral
+    histogram ``S`` (``extractor.integral(gray)``); the tracker's appearance likelihood."""
+    import numpy as np
+
+    X = extractor.describe(S, np.asarray(boxes, float).reshape(-1, 4))
+    return det.model.prob(det.model.decision(X))

@@ -11,6 +11,72 @@ import numpy as np
 from ..kernels import ram as K
 
 
+# Scan settings that belong in config/detect.py (requested from the lead); until they are there, the detect stage
+# passes these values explicitly (``build(..., scan=...)``) and this is their only home.
+SCAN_FIELDS = ("angular_factors", "refine_iou", "width_search", "shift_search", "cascade")
+
+
+def scan_settings(dcfg) -> dict:
+    """The scan settings of a detect config section (``omnitrack/config/detect.py`` holds their defaults)."""
+    return {k: getattr(dcfg, k) for k in SCAN_FIELDS}
+
+
+def cascade_rows(w, spec, share: float = 0.25) -> np.ndarray:
+    """Stage-1 block rows of a HOG-type model: the ``ceil(share · nbr)`` block rows whose weights have the largest
+    L2 norm (the rows that move the score most), sorted."""
+    nbr = (spec.cells_radial - spec.block) // spec.block_stride + 1
+    W = np.asarray(w, float).reshape(nbr, -1)
+    n = max(1, int(math.ceil(share * nbr)))
+    return np.sort(np.argsort(-np.linalg.norm(W, axis=1))[:n]).astype(np.int64)
+
+
+def calibrate_cascade(w, b, spec, X_pos, quantile: float = 0.005, share: float = 0.25,
+                      min_score: float | None = 0.0, X_neg=None) -> dict:
+    """Cascade of a linear model: ``ceil(share · nbr)`` stage-1 block rows and the rejection threshold ``t1``, the
+    ``quantile`` of held-out positives' stage-1 partial scores (so about that share of the people the full model
+    finds is lost at stage 1); positives the full model scores below ``min_score`` (None: keep all) are left out.
+    The rows: with negatives ``X_neg``, chosen greedily to reject the most negatives at that threshold; without,
+    the rows of largest weight norm (:func:`cascade_rows`). Returns ``{"block_rows", "t1", ...}`` for the
+    model's metadata."""
+    nbr = (spec.cells_radial - spec.block) // spec.block_stride + 1
+    n_rows = max(1, int(math.ceil(share * nbr)))
+    w32 = np.asarray(w, np.float32)
+    X_pos = np.asarray(X_pos, np.float32)
+    if min_score is not None:  # only people the full model finds matter: the cascade must not lose those
+        X_pos = X_pos[X_pos @ w32 + np.float32(b) >= min_score]
+    if len(X_pos) == 0:
+        return {"block_rows": cascade_rows(w, spec, share).tolist(), "t1": -math.inf, "quantile": quantile,
+                "share": share, "min_score": min_score, "n_pos": 0, "neg_rejected": 0.0}
+    per = len(w) // nbr
+
+    def row_scores(X):  # (n, nbr) partial score of each block row
+        return (X.reshape(len(X), nbr, per) * w32.reshape(nbr, per)).sum(axis=2)
+
+    Pp = row_scores(X_pos)
+    if X_neg is not None and len(X_neg):
+        Pn = row_scores(np.asarray(X_neg, np.float32))
+        rows: list[int] = []
+        for _ in range(n_rows):
+            best, best_rej = -1, -1.0
+            for r in range(nbr):
+                if r in rows:
+                    continue
+                sel = rows + [r]
+                t = np.quantile(Pp[:, sel].sum(axis=1) + b, quantile)
+                rej = float(np.mean(Pn[:, sel].sum(axis=1) + b < t))
+                if rej > best_rej:
+                    best, best_rej = r, rej
+            rows.append(best)
+        rows_a = np.sort(np.asarray(rows, np.int64))
+    else:
+        rows_a = cascade_rows(w, spec, share)
+    f1 = Pp[:, rows_a].sum(axis=1) + b
+    t1 = float(np.quantile(f1, quantile))
+    rej = float(np.mean(Pn[:, rows_a].sum(axis=1) + b < t1)) if X_neg is not None and len(X_neg) else float("nan")
+    return {"block_rows": rows_a.tolist(), "t1": t1, "quantile": quantile, "share": share,
+            "min_score": min_score, "n_pos": int(len(f1)), "neg_rejected": rej}
+
+
 def scales_of(scale_steps: int, scale_step: float) -> list[float]:
     return [float(scale_step) ** k for k in range(-int(scale_steps), int(scale_steps) + 1)]
 
@@ -33,26 +99,58 @@ def nms(boxes, scores, iou_max: float) -> np.ndarray:
     return K.polar_nms(boxes, scores, order, float(iou_max))
 
 
+def refine(boxes, weights, keep, iou_min: float) -> np.ndarray:
+    """Box refinement after NMS: each kept box becomes the ``weights``-weighted mean of the candidate boxes that
+    overlap it with sector IoU ≥ ``iou_min`` (itself included; angles averaged as offsets from it, so the mean
+    wraps at 2π). Returns the refined (K, 4) boxes."""
+    from ..evaluate.matching import polar_iou
+
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    keep = np.asarray(keep, np.int64)
+    if len(keep) == 0:
+        return np.zeros((0, 4))
+    kb = boxes[keep]
+    sim = polar_iou(kb, boxes)
+    out = np.empty_like(kb)
+    w = np.asarray(weights, float)
+    for n in range(len(keep)):
+        m = sim[n] >= iou_min
+        m[keep[n]] = True
+        ww = w[m] / w[m].sum() if w[m].sum() > 0 else np.full(int(m.sum()), 1.0 / m.sum())
+        b = boxes[m]
+        d = np.mod(b[:, 0] - kb[n, 0] + math.pi, 2 * math.pi) - math.pi
+        out[n, 0] = np.mod(kb[n, 0] + ww @ d, 2 * math.pi)
+        out[n, 1:] = ww @ b[:, 1:]
+    return out
+
+
 class RamDetector:
     """A trained linear model scanning one camera's frames with a RAM descriptor.
 
-    HOG-type descriptors (ram-hog, ram-gradcode) scan row by row: each row's normalised blocks are computed once
-    for every cell column (the cell look-ups) and each window's score is the dot product of the weights with its
-    blocks (the SVM) — bit-compatible with describing each window alone. ram-haar normalises over the whole
-    window, so its windows are described one by one and scored in chunks."""
+    HOG-type descriptors (ram-hog, ram-gradcode) scan row by row with :func:`omnitrack.kernels.ram.scan_row`:
+    each row's cells are summed once, each normalised block is formed once and dotted with the weight blocks of
+    every window position it takes — numerically the same as describing each window alone (float32 rounding).
+    ram-haar normalises over the whole window, so its windows are described one by one and scored in chunks.
+    Detections: threshold on the Platt posterior, greedy polar NMS that wraps at 2π, then each kept box is the
+    score-weighted mean of the candidates overlapping it (``refine_iou``; 0 or less turns it off)."""
 
     def __init__(self, extractor, model, *, scale_steps: int, scale_step: float, radial_stride: float,
-                 angular_stride: float, threshold: float, nms_iou: float, chunk: int = 2048):
+                 angular_stride: float, threshold: float, nms_iou: float, chunk: int = 2048,
+                 aspects=(1.0,), refine_iou: float = 0.0, cascade: bool = True, width_search=(),
+                 shift_search=()):
         self.ex = extractor
         self.model = model
         sp = extractor.spec
         self.rows, self.windows, self.row_of, _ = extractor.scan_rows(
-            scales_of(scale_steps, scale_step), radial_stride, angular_stride)
+            scales_of(scale_steps, scale_step), radial_stride, angular_stride, tuple(aspects))
         # the person box a window stands for is the window without its context margin: the scale search fits the
         # window to the person, so its box follows the person better than the model-given size would
         self.boxes = sp.person_of(extractor.lattice.boxes(self.windows))
         self.threshold = float(threshold)
         self.nms_iou = float(nms_iou)
+        self.refine_iou = float(refine_iou)
+        self.width_search = tuple(float(v) for v in width_search)
+        self.shift_search = tuple(float(v) for v in shift_search)
         self.chunk = int(chunk)
         self._w = np.ascontiguousarray(model.w, np.float32)
         self._b = np.float32(model.b)
@@ -61,10 +159,13 @@ class RamDetector:
             nbr = (sp.cells_radial - sp.block) // sp.block_stride + 1
             nba = (sp.cells_angular - sp.block) // sp.block_stride + 1
             self._W = np.ascontiguousarray(self._w.reshape(nbr, nba, -1))
+            cas = (model.meta or {}).get("cascade") if cascade else None
+            self._stage1 = np.asarray(cas["block_rows"] if cas else [], np.int64)
+            self._t1 = np.float32(cas["t1"] if cas else -np.inf)
             self._slices = []
             for r in range(len(self.rows)):
                 idx = np.nonzero(self.row_of == r)[0]
-                starts = (self.windows[idx, 2] // self.rows[r, 2]).astype(np.int64)
+                starts = (self.windows[idx, 2] // extractor.lattice.na).astype(np.int64)
                 self._slices.append((idx, starts))
 
     @property
@@ -76,17 +177,19 @@ class RamDetector:
         S = self.ex.integral(gray, timings)
         sp = self.ex.spec
         out = np.empty(len(self.windows), np.float32)
-        t_look = t_svm = 0.0
+        t0 = time.perf_counter()
         if self.ex.fast_scan:
-            for (i0, i1, cw, _), (idx, starts) in zip(self.rows, self._slices):
-                t0 = time.perf_counter()
-                G = K.block_grid(S, int(i0), int(i1), int(cw), sp.cells_radial, sp.block, sp.block_stride,
-                                 sp.clip, 1e-3, bool(self.ex.flip_r), True)
-                t1 = time.perf_counter()
-                out[idx] = K.score_row(G, self._W, self._b, starts, sp.block_stride)
-                t_svm += time.perf_counter() - t1
-                t_look += t1 - t0
+            flip = bool(self.ex.flip_r)
+            for (i0, i1, ncols, _), (idx, starts) in zip(self.rows, self._slices):
+                buf = np.empty(len(starts), np.float32)
+                K.scan_row(S, int(i0), int(i1), int(ncols), sp.cells_radial, sp.cells_angular, sp.block,
+                           sp.block_stride, sp.clip, 1e-3, flip, True, self._W, self._b, starts, buf,
+                           self._stage1, self._t1)
+                out[idx] = buf
+            if timings is not None:  # cell look-ups, block normalisation and dot products are one fused loop
+                timings["lookups+svm"] = timings.get("lookups+svm", 0.0) + time.perf_counter() - t0
         else:
+            t_look = t_svm = 0.0
             for s in range(0, len(self.windows), self.chunk):
                 t0 = time.perf_counter()
                 X = self.ex.describe_windows(S, self.windows[s:s + self.chunk])
@@ -94,18 +197,55 @@ class RamDetector:
                 out[s:s + self.chunk] = X @ self._w + self._b
                 t_svm += time.perf_counter() - t1
                 t_look += t1 - t0
-        if timings is not None:
-            timings["lookups"] = timings.get("lookups", 0.0) + t_look
-            timings["svm"] = timings.get("svm", 0.0) + t_svm
+            if timings is not None:
+                timings["lookups"] = timings.get("lookups", 0.0) + t_look
+                timings["svm"] = timings.get("svm", 0.0) + t_svm
         return out
 
+    def _rescore(self, S, cand):
+        return (self.ex.describe(S, cand) @ self._w + self._b).astype(float)
+
+    def local_search(self, S, boxes, scores):
+        """Local refinement of detections: each box is re-described at every combination of its angular width
+        times a factor of ``width_search`` and its centre shifted by a fraction of ``shift_search`` of its width
+        (radii kept), and takes the best-scoring candidate (itself included). People's angular width varies with
+        pose far more than their length, and the scan's angular stride leaves up to half a step of offset; the two
+        interact, so the grid is joint (searching them one after the other lost 0.11 thermal AP on demo). A few
+        windows per detection, described one by one; the score returned is the chosen window's own."""
+        boxes = np.array(boxes, float).reshape(-1, 4)
+        scores = np.asarray(scores, float)
+        fac = np.asarray(self.width_search or (1.0,), float)
+        sh = np.asarray(self.shift_search or (0.0,), float)
+        if len(boxes) == 0 or (len(fac) == 1 and len(sh) == 1):
+            return boxes, scores
+        F, H = np.meshgrid(fac, sh, indexing="ij")
+        F, H = F.ravel(), H.ravel()
+        n = len(F)
+        cand = np.repeat(boxes, n, axis=0)
+        cand[:, 0] = np.mod(cand[:, 0] + np.tile(H, len(boxes)) * cand[:, 1], 2 * math.pi)
+        cand[:, 1] = np.minimum(cand[:, 1] * np.tile(F, len(boxes)), 2 * math.pi)
+        f = (self.ex.describe(S, cand) @ self._w + self._b).astype(float).reshape(len(boxes), n)
+        best = np.argmax(f, axis=1)
+        fb = f[np.arange(len(boxes)), best]
+        better = fb > scores
+        out = boxes.copy()
+        out[better] = cand.reshape(len(boxes), n, 4)[better, best[better]]
+        return out, np.where(better, fb, scores)
+
     def detect(self, gray, timings: dict | None = None):
-        """``(boxes (K, 4), scores (K,), probs (K,))`` after threshold and polar NMS."""
+        """``(boxes (K, 4), scores (K,), probs (K,))`` after threshold, polar NMS and box refinement (score-weighted
+        mean of overlapping candidates when ``refine_iou`` > 0, then the local width / shift search)."""
         f = self.scores(gray, timings)
         t0 = time.perf_counter()
         sel = np.nonzero(f >= self.f_min)[0]
-        keep = sel[nms(self.boxes[sel], f[sel], self.nms_iou)]
+        k = nms(self.boxes[sel], f[sel], self.nms_iou)
+        fk = f[sel[k]].astype(float)
+        if self.refine_iou > 0 and len(k):
+            boxes = refine(self.boxes[sel], self.model.prob(f[sel].astype(float)), k, self.refine_iou)
+        else:
+            boxes = self.boxes[sel[k]]
+        if (self.width_search or self.shift_search) and len(boxes):
+            boxes, fk = self.local_search(self.ex._S, boxes, fk)
         if timings is not None:
             timings["nms"] = timings.get("nms", 0.0) + time.perf_counter() - t0
-        fk = f[keep].astype(float)
-        return self.boxes[keep], fk, self.model.prob(fk)
+        return boxes, fk, self.model.prob(fk)

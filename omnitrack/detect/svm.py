@@ -191,5 +191,5 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
     report = {"C": C, "rounds": rounds, "cv_ap": rounds[-1]["cv_ap"][repr(float(C))],
               "holdout_ap": float(average_precision_score(yho > 0, f_ho)),
               "holdout": {"n_pos": int((yho > 0).sum()), "n_neg": int((yho < 0).sum())},
-              "platt": {"A": A, "B": B}}
+              "platt": {"A": A, "B": B}, "holdout_mask": hold}
     return LinearModel(w, b, A, B), report

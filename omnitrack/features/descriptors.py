@@ -138,23 +138,22 @@ class RamExtractor:
             self._S = np.empty((lat.nr + 1, lat.na + 1, k), np.float64)
         H, S = self._H, self._S
         if self.spec.descriptor == "ram-haar":
-            t1 = t0
             K.bin_values_into(H, img, lat.pix, lat.pbin)
-        else:
-            gx, gy = K.gradients(img)
-            t1 = time.perf_counter()
-            K.bin_orientations_into(H, gx, gy, lat.pix, lat.pbin, lat.cosp, lat.sinp, self._jr, self._jt)
+        else:  # gradients are computed inside the binning pass (fused), so "gradients" + "binning" is one figure
+            K.bin_image_orientations_into(H, img, lat.pix, lat.pbin, lat.cosp, lat.sinp, self._jr, self._jt)
+        t1 = time.perf_counter()
         K.integral_into(S, H)
         if timings is not None:
             t2 = time.perf_counter()
-            timings["gradients"] = timings.get("gradients", 0.0) + (t1 - t0)
-            timings["binning"] = timings.get("binning", 0.0) + (t2 - t1)
+            timings["binning"] = timings.get("binning", 0.0) + (t1 - t0)
+            timings["integral"] = timings.get("integral", 0.0) + (t2 - t1)
         return S
 
     def describe_windows(self, S, windows) -> np.ndarray:
-        """Lattice windows (M, 6) → descriptors (M, D) float32."""
+        """Lattice windows (M, 6 or 7) → descriptors (M, D) float32."""
         sp = self.spec
-        win = np.ascontiguousarray(windows, dtype=np.int64).reshape(-1, 6)
+        win = np.asarray(windows, dtype=np.int64)
+        win = np.ascontiguousarray(win.reshape(-1, win.shape[-1] if win.ndim > 1 else 6))
         if sp.descriptor == "ram-haar":
             return K.haar_windows(S, win, sp.cells_radial, sp.cells_angular, sp.clip, _EPS)
         return K.hog_windows(S, win, sp.cells_radial, sp.cells_angular, sp.block, sp.block_stride, sp.clip, _EPS)
@@ -176,48 +175,47 @@ class RamExtractor:
         """HOG-type descriptors scan row by row with shared blocks (:func:`omnitrack.kernels.ram.block_grid`)."""
         return self.spec.descriptor != "ram-haar"
 
-    def scan_rows(self, scales, radial_stride: float, angular_stride: float):
-        """The scan as rows: for each scale, box centres every ``radial_stride`` box heights along the radius; each
-        row's windows have one width (``cells_angular`` columns of ``cw`` angle bins, ``cw`` a divisor of ``na``
-        nearest the model-given width) and start every ``max(1, round(angular_stride · person width))`` columns
-        around the whole circle. Returns ``(rows (R, 4) int64 [i0, i1, cw, step], windows (M, 6), row_of (M,),
-        boxes (M, 4))`` where ``boxes`` are the person boxes the windows stand for: the model-given size at the
-        row's radius and scale, centred on the window (so lattice quantisation of the window does not leak into
-        the reported box)."""
+    def scan_rows(self, scales, radial_stride: float, angular_stride: float, aspects=(1.0,)):
+        """The scan as rows: for each scale ``s`` and angular factor ``a`` (people vary more in angular width than
+        in length), a row of windows at every radius; each row's windows have
+        the person size ``(s·h(r), s·a·dθ(r))`` from the size model, ``cells_angular`` of ``ncols`` equal cell
+        columns that tile the circle (any ``ncols``, so window widths are not quantised by the lattice), starting
+        every ``max(1, round(angular_stride · cells_angular))`` columns; rows follow each other every
+        ``radial_stride`` window lengths (both strides are fractions of the window, as detect's config says). Returns ``(rows (R, 4) int64
+        [i0, i1, ncols, step], windows (M, 7), row_of (M,), boxes (M, 4))``; ``boxes`` are the model-given person
+        boxes at the rows' radii and sizes."""
         if self.sizes is None:
             raise ArtefactError("no size model for this camera; cannot scan")
         lat = self.lattice
         sp = self.spec
-        divisors = np.array([d for d in range(1, lat.na // sp.cells_angular + 1) if lat.na % d == 0])
         lo, hi = self.sizes.r_range
         rows, wins, row_of, pboxes, seen = [], [], [], [], set()
         min_step = float(np.min(np.diff(lat.edges)))
         for s in scales:
-            r = lo
-            while r <= hi + 1e-9:
-                h, dth = (float(v) for v in self.sizes.at(r))
-                h, dth = h * s, dth * s
-                wb = sp.window_of(np.array([[0.0, min(dth, 2 * math.pi), r - 0.5 * h, r + 0.5 * h]]))[0]
-                i0 = int(np.round(lat.ring_index(wb[2])))
-                i1 = max(i0 + sp.cells_radial // 4, int(np.round(lat.ring_index(wb[3]))))
-                want = wb[1] / lat.dtheta / sp.cells_angular
-                cw = int(divisors[np.argmin(np.abs(np.log(divisors / max(want, 1e-9))))])
-                ncols = lat.na // cw
-                person_cols = sp.cells_angular / (1 + 2 * sp.context_angular)
-                step = max(1, int(round(angular_stride * person_cols)))
-                starts = np.arange(0, ncols, step)
-                r_row = r
-                r += max(radial_stride * h, min_step)
-                if (i0, i1, cw) in seen:
-                    continue
-                seen.add((i0, i1, cw))
-                row = len(rows)
-                rows.append((i0, i1, cw, step))
-                w = np.zeros((len(starts), 6), np.int64)
-                w[:, 0], w[:, 1], w[:, 2], w[:, 3], w[:, 4] = i0, i1, starts * cw, sp.cells_angular * cw, self.flip_r
-                wins.append(w)
-                row_of.append(np.full(len(starts), row, np.int64))
-                th = (starts * cw + 0.5 * sp.cells_angular * cw) * lat.dtheta
-                pboxes.append(self.sizes.box(np.mod(th, 2 * math.pi), np.full(len(starts), r_row), s))
+            for asp in aspects:
+                r = lo
+                while r <= hi + 1e-9:
+                    h, dth = (float(v) for v in self.sizes.at(r))
+                    h, dth = h * s, dth * s * asp
+                    wb = sp.window_of(np.array([[0.0, min(dth, 2 * math.pi), r - 0.5 * h, r + 0.5 * h]]))[0]
+                    i0 = int(np.round(lat.ring_index(wb[2])))
+                    i1 = max(i0 + sp.cells_radial // 4, int(np.round(lat.ring_index(wb[3]))))
+                    ncols = int(np.clip(round(2 * math.pi * sp.cells_angular / wb[1]), sp.cells_angular, lat.na))
+                    step = max(1, int(round(angular_stride * sp.cells_angular)))
+                    starts = np.arange(0, ncols, step)
+                    r_row = r
+                    r += max(radial_stride * (wb[3] - wb[2]), min_step)
+                    if (i0, i1, ncols) in seen:
+                        continue
+                    seen.add((i0, i1, ncols))
+                    row = len(rows)
+                    rows.append((i0, i1, ncols, step))
+                    w = np.zeros((len(starts), 7), np.int64)
+                    w[:, 0], w[:, 1], w[:, 2], w[:, 3] = i0, i1, starts * lat.na, sp.cells_angular * lat.na
+                    w[:, 4], w[:, 6] = self.flip_r, ncols
+                    wins.append(w)
+                    row_of.append(np.full(len(starts), row, np.int64))
+                    th = (starts + 0.5 * sp.cells_angular) * (2 * math.pi / ncols)
+                    pboxes.append(self.sizes.box(np.mod(th, 2 * math.pi), np.full(len(starts), r_row), s))
         return (np.asarray(rows, np.int64).reshape(-1, 4), np.concatenate(wins), np.concatenate(row_of),
                 np.concatenate(pboxes))

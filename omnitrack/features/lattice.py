@@ -92,6 +92,9 @@ class PolarLattice:
         idx = np.nonzero(inside)[0]
         dx, dy, r, ring = dx[idx], dy[idx], r[idx], ring[idx]
         abin = quadrant_angle_bin(dx, dy, na)
+        # visit pixels in fine-bin order: the binning pass then writes its histogram sequentially
+        order = np.argsort(ring * na + abin, kind="stable")
+        idx, dx, dy, r, ring, abin = idx[order], dx[order], dy[order], r[order], ring[order], abin[order]
         with np.errstate(invalid="ignore", divide="ignore"):
             cosp = np.where(r > 0, dx / np.where(r > 0, r, 1.0), 1.0)
             sinp = np.where(r > 0, dy / np.where(r > 0, r, 1.0), 0.0)
@@ -144,12 +147,14 @@ class PolarLattice:
         return np.stack([i0, i1, a0, naw, np.full(len(b), int(bool(flip_r))), fa], axis=1).astype(np.int64)
 
     def boxes(self, windows) -> np.ndarray:
-        """Lattice windows (N, ≥4) → the polar boxes they cover (N, 4)."""
-        w = np.asarray(windows).reshape(-1, windows.shape[-1] if np.ndim(windows) > 1 else 6)
+        """Lattice windows (N, ≥4; a 7th column is the angle denominator) → the polar boxes they cover (N, 4)."""
+        w = np.asarray(windows)
+        w = w.reshape(-1, w.shape[-1] if w.ndim > 1 else 6)
+        den = np.maximum(w[:, 6], 1).astype(float) if w.shape[1] > 6 else np.ones(len(w))
         rin = self.ring_radius(w[:, 0])
         rout = self.ring_radius(w[:, 1])
-        dth = w[:, 3] * self.dtheta
-        th = np.mod((w[:, 2] + 0.5 * w[:, 3]) * self.dtheta, TWO_PI)
+        dth = w[:, 3] / den * self.dtheta
+        th = np.mod((w[:, 2] + 0.5 * w[:, 3]) / den * self.dtheta, TWO_PI)
         return np.stack([th, dth, rin, rout], axis=1)
 
 

@@ -88,9 +88,10 @@ def random_negatives(rng, sizes: SizeModel, spec: DescriptorSpec, people: np.nda
     return np.asarray(out[:n], float).reshape(-1, 4)
 
 
-def jittered(rng, boxes: np.ndarray, n: int) -> np.ndarray:
-    """``n`` copies of each box shifted by up to ±10 % of its width in angle and ±5 % of its height in radius, and
-    scaled by up to ±5 %."""
+def jittered(rng, boxes: np.ndarray, n: int, width_jitter: float = 0.0) -> np.ndarray:
+    """``n`` copies of each box shifted by up to ±10 % of its width in angle and ±5 % of its height in radius,
+    scaled by up to ±5 %, and (``width_jitter`` > 0) its angular width alone scaled by a further log-uniform factor
+    in [1/(1 + width_jitter), 1 + width_jitter] — the scan's window widths differ from a person's by that much."""
     if n == 0 or len(boxes) == 0:
         return np.zeros((0, 4))
     b = np.repeat(boxes, n, axis=0)
@@ -98,7 +99,12 @@ def jittered(rng, boxes: np.ndarray, n: int) -> np.ndarray:
     rm = 0.5 * (b[:, 2] + b[:, 3]) + rng.uniform(-0.05, 0.05, len(b)) * h
     s = np.exp(rng.uniform(-0.05, 0.05, len(b)))
     th = b[:, 0] + rng.uniform(-0.1, 0.1, len(b)) * b[:, 1]
-    return np.stack([np.mod(th, TWO_PI), b[:, 1] * s, rm - 0.5 * h * s, rm + 0.5 * h * s], axis=1)
+    sw = s
+    if width_jitter > 0:
+        lw = math.log1p(width_jitter)
+        sw = s * np.exp(rng.uniform(-lw, lw, len(b)))
+    return np.stack([np.mod(th, TWO_PI), np.minimum(b[:, 1] * sw, TWO_PI), rm - 0.5 * h * s, rm + 0.5 * h * s],
+                    axis=1)
 
 
 def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
@@ -142,7 +148,7 @@ def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
         for vi, g in enumerate(variants):
             S = ex.integral(g)
             if len(pos):
-                jit = jittered(rng, pos, p["jitter"])
+                jit = jittered(rng, pos, p["jitter"], float(p.get("width_jitter", 0.0)))
                 for mirror in (False, True):
                     add(ex.describe(S, pos, mirror), KIND_POSITIVE, fr.index, pos)
                     if len(jit):
@@ -179,7 +185,8 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
 
         det = RamDetector(ex, LinearModel(w, b, -1.0, 0.0), scale_steps=p["scale_steps"],
                           scale_step=p["scale_step"], radial_stride=p["radial_stride"],
-                          angular_stride=p["angular_stride"], threshold=0.5, nms_iou=0.5)
+                          angular_stride=p["angular_stride"], threshold=0.5, nms_iou=0.5,
+                          aspects=tuple(p.get("angular_factors", (1.0,))))
         wins = det.windows
         win_boxes = spec.window_of(det.boxes)
     else:

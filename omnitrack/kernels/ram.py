@@ -8,8 +8,10 @@ Arrays and scalars in, arrays out; no omnitrack imports. Conventions:
 - the integral histogram ``S`` has shape ``(nr + 1, na + 1, k)``: ``S[i, a]`` sums the fine bins of rings ``< i``
   and angles ``< a``. Angles wrap: the sum over angles ``< a`` for any integer ``a`` (negative or ≥ na) is
   ``S[i, a mod na] + floor(a / na) · S[i, na]`` (:func:`_F`), so windows straddling θ = 0 need no special case;
-- a **window** is ``(i0, i1, a0, na_w, flip_r, flip_a)``: rings ``[i0, i1)`` (clamped to the lattice, so windows
-  crossing the annulus edge read empty cells there), angles ``[a0, a0 + na_w)`` (any integers), and whether to read
+- a **window** is ``(i0, i1, a0, na_w, flip_r, flip_a[, den])``: rings ``[i0, i1)`` (clamped to the lattice, so
+  windows crossing the annulus edge read empty cells there), angles ``[a0, a0 + na_w) / den`` (any integers; ``den``
+  defaults to 1 and lets the scan place cell columns at fractional bins: corner v is at
+  ``round((a0 + v·na_w/nca) / den)``), and whether to read
   the cells in reversed radial order (a floor-mounted rig, where the head points inward) and reversed angular
   order (a mirror image: the orientation bins are reflected too, β → π − β).
 """
@@ -155,6 +157,13 @@ def _F(S, i, a, c):
     return S[i, m, c] + q * S[i, na, c]
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _corner(a0, naw, v, nca, den):
+    """Angle-bin index of the window's v-th cell corner, ``round((a0 + v·naw/nca) / den)`` (halves up), in exact
+    integer arithmetic so the row scan's column edges and a window described alone agree bit for bit."""
+    return (2 * (a0 * nca + v * naw) + nca * den) // (2 * nca * den)
+
+
 @nb.njit(cache=True, nogil=True)
 def _cells(S, win, ncr, nca, orient, cells):
     """Cell sums of one window into ``cells (ncr, nca, k)``, in the window's reading order (reversed radially after
@@ -172,6 +181,9 @@ def _cells(S, win, ncr, nca, orient, cells):
     naw = win[3]
     flip_r = win[4] != 0
     flip_a = win[5] != 0
+    den = win[6] if win.shape[0] > 6 else 1
+    if den < 1:
+        den = 1
     refl = orient and (flip_r != flip_a)
     corner = np.empty((ncr + 1, nca + 1, k), np.float64)
     for u in range(ncr + 1):
@@ -179,7 +191,7 @@ def _cells(S, win, ncr, nca, orient, cells):
         if i > nr:
             i = nr
         for v in range(nca + 1):
-            a = a0 + int(math.floor(v * naw / nca + 0.5))
+            a = _corner(a0, naw, v, nca, den)
             if i <= 0:
                 for c in range(k):
                     corner[u, v, c] = 0.0
@@ -460,3 +472,197 @@ def score_row(G, W, b, starts, bstride):
                     s += W[br, ba, j] * G[br, m, j]
         out[n] = s + b
     return out
+
+
+# ------------------------------------------------------------------------------------------ the fused fast path
+@nb.njit(cache=True, nogil=True, inline="always")
+def unsigned_angle(gt, gr):
+    """``atan2(gt, gr) mod π`` in [0, π) by octant reduction and a degree-11 odd minimax polynomial for atan on
+    [0, 1] (max error about 1e-7 rad — far below an orientation bin; several times cheaper than ``math.atan2``).
+    A deterministic function of (gt, gr), so rotation invariance of the descriptors is exact."""
+    if gt < 0.0:  # unsigned: (gr, gt) and (−gr, −gt) are one orientation
+        gt = -gt
+        gr = -gr
+    ax = abs(gr)
+    ay = gt
+    if ax == 0.0 and ay == 0.0:
+        return 0.0
+    swap = ay > ax
+    z = ax / ay if swap else ay / ax
+    z2 = z * z
+    p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
+        -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
+        - 0.00405540768500 * z2)))))))
+    if swap:
+        p = 0.5 * _PI - p
+    if gr < 0.0:
+        p = _PI - p
+    if p >= _PI:
+        p -= _PI
+    return p
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def bin_image_orientations_into(H, img, pix, pbin, cosp, sinp, fr, ft):
+    """:func:`gradients` + :func:`bin_orientations_into` in one pass over the lattice pixels (the gradient of each
+    lattice pixel computed where it is needed; image-border pixels have zero gradient). Same votes; the pixels are
+    visited in the lattice's order (sorted by fine bin, so the writes to ``H`` are sequential)."""
+    H[:] = 0.0
+    k = H.shape[1]
+    h = img.shape[0]
+    w = img.shape[1]
+    flat = img.ravel()
+    step = _PI / k
+    inv = 1.0 / step
+    for n in range(pix.shape[0]):
+        p = pix[n]
+        if p < w or p >= (h - 1) * w:  # first / last image row
+            continue
+        x = p % w
+        if x == 0 or x == w - 1:
+            continue
+        gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
+        gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
+        if gxv == 0.0 and gyv == 0.0:
+            continue
+        c = cosp[n]
+        s = sinp[n]
+        gr = (gxv * c + gyv * s) * fr[n]
+        gt = (gyv * c - gxv * s) * ft[n]
+        mag = math.sqrt(gr * gr + gt * gt)
+        beta = unsigned_angle(gt, gr)
+        pos = beta * inv - 0.5
+        b0 = int(math.floor(pos))
+        f = pos - b0
+        b1 = b0 + 1
+        if b0 < 0:
+            b0 += k
+        if b1 >= k:
+            b1 -= k
+        q = pbin[n]
+        H[q, b0] += mag * (1.0 - f)
+        H[q, b1] += mag * f
+    return H
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2):
+    """Normalised block (br, column mm mod ncols) of a row into ``G[br, mm]``: its L2 norm from the cells' squared
+    norms ``cn``, then (``clip`` < 1) clip and renormalise (L2-Hys)."""
+    u0 = br * bstride
+    m = mm % ncols
+    s2 = np.float32(0.0)
+    for du in range(block):
+        for dv in range(block):
+            s2 += cn[u0 + du, m + dv]
+    sc = np.float32(1.0 / math.sqrt(s2 + eps2))
+    run = block * k  # cells2[u, m·k:(m + block)·k] is one block row of the block
+    base = m * k
+    for du in range(block):
+        o = du * run
+        for j in range(run):
+            G[br, mm, o + j] = cells2[u0 + du, base + j] * sc
+    g = G[br, mm]
+    if clip < 1.0:
+        cl = np.float32(clip)
+        s2 = np.float32(0.0)
+        for j in range(g.shape[0]):
+            t = min(g[j], cl)
+            g[j] = t
+            s2 += t * t
+        sc = np.float32(1.0 / math.sqrt(s2 + eps2))
+        for j in range(g.shape[0]):
+            g[j] *= sc
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, b, starts, out,
+             stage1, t1):
+    """Linear-SVM scores of one scan row, fused: cell sums → block normalisation → dot products.
+
+    The row's windows span rings ``[i0, i1)`` and ``nca`` of ``ncols`` equal cell columns that tile the circle
+    (column m spans angle bins ``[round(m·na/ncols), round((m+1)·na/ncols))``, so any ``ncols`` works and the
+    window width is not quantised to divisors of ``na``). The window starting at column ``m0`` is exactly window
+    ``(i0, i1, m0·na, nca·na, flip_r, 0, ncols)`` of :func:`hog_windows` (up to float32 rounding). Each normalised
+    block is formed at most once per row. Scores of the windows starting at ``starts`` go to ``out`` (float32).
+
+    Cascade: when ``stage1`` (block-row indices) is not empty, each window is first scored on those block rows
+    alone; a window whose partial score + b is below ``t1`` is rejected (score −inf) and its other blocks are
+    never formed. With ``stage1`` empty every window is scored in full."""
+    k = S.shape[2]
+    na = S.shape[1] - 1
+    nr = S.shape[0] - 1
+    refl = orient and flip_r
+    cells = np.empty((ncr, ncols + block, k), np.float32)
+    cn = np.zeros((ncr, ncols + block), np.float32)
+    edges = np.empty(ncols + 1, np.int64)
+    band = np.empty((ncols + 1, k), np.float64)
+    for m in range(ncols + 1):
+        edges[m] = (2 * m * na + ncols) // (2 * ncols)
+    for u in range(ncr):
+        ra = i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5))
+        rb = i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5))
+        ra = min(max(ra, 0), nr)
+        rb = min(max(rb, 0), nr)
+        uu = ncr - 1 - u if flip_r else u
+        for m in range(ncols + 1):  # the ring band's cumulative sums at the column edges
+            e = edges[m]
+            for c in range(k):
+                band[m, c] = S[rb, e, c] - S[ra, e, c]
+        for m in range(ncols):
+            q = np.float32(0.0)
+            for c in range(k):
+                val = np.float32(band[m + 1, c] - band[m, c])
+                cc = k - 1 - c if refl else c
+                cells[uu, m, cc] = val
+                q += val * val
+            cn[uu, m] = q
+        for m in range(block):  # wrap columns
+            for c in range(k):
+                cells[uu, ncols + m, c] = cells[uu, m % ncols, c]
+            cn[uu, ncols + m] = cn[uu, m % ncols]
+    cells2 = cells.reshape(ncr, (ncols + block) * k)
+    nbr = W.shape[0]
+    nba = W.shape[1]
+    blen = W.shape[2]
+    span = (nba - 1) * bstride + 1  # block columns a window spans
+    ntot = ncols + span
+    # normalised blocks of the row, wrapped so a window's blocks are G[br, m0 + ba·bstride] with no modulo
+    G = np.empty((nbr, ntot, blen), np.float32)
+    have = np.zeros((nbr, ntot), np.bool_)
+    eps2 = np.float32(eps * eps)
+    is1 = np.zeros(nbr, np.bool_)
+    for t in range(stage1.shape[0]):
+        is1[stage1[t]] = True
+    cascade = stage1.shape[0] > 0
+    # every window needs its stage-1 blocks (or, without a cascade, all): form them in one sweep
+    for br in range(nbr):
+        if cascade and not is1[br]:
+            continue
+        for mm in range(ntot):
+            _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2)
+            have[br, mm] = True
+    for n in range(starts.shape[0]):
+        m0 = starts[n]
+        acc = np.float32(0.0)
+        if cascade:
+            for t in range(stage1.shape[0]):
+                br = stage1[t]
+                for ba in range(nba):
+                    m = m0 + ba * bstride
+                    for j in range(blen):
+                        acc += W[br, ba, j] * G[br, m, j]
+            if acc + b < t1:
+                out[n] = -np.inf
+                continue
+        for br in range(nbr):
+            if cascade and is1[br]:
+                continue
+            for ba in range(nba):
+                m = m0 + ba * bstride
+                if not have[br, m]:
+                    _block_into(G, br, m, cells2, k, cn, ncols, block, bstride, clip, eps2)
+                    have[br, m] = True
+                for j in range(blen):
+                    acc += W[br, ba, j] * G[br, m, j]
+        out[n] = acc + b

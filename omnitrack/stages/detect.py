@@ -13,17 +13,18 @@ import numpy as np
 
 from ..errors import BatchError, InputDataError, OmnitrackError
 from ..workspace import Manifest, digest_path, header, write_json
-from .extract_features import PENDING_FIELDS
 
 log = logging.getLogger("omnitrack.detect")
 
 STAGE = "detect"
 
 
-def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict, pending: dict, out_csv: str,
+def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict, scan: dict | None, out_csv: str,
                     out_meta: str, overlay: str | None = None, progress: bool = False) -> dict:
     """Detect people in every ``frame_step``-th frame of one video / frame folder; write the CSV and sidecar.
-    A pure function of its arguments (runs in a worker process)."""
+    ``scan``: scan settings not yet in the config (overrides of the detect config's scan fields; None = the config's).
+    The descriptor and person-size geometry come from the model. A pure function of its arguments (runs in a
+    worker process)."""
     from .. import camera as camera_mod
     from ..config.detect import DetectConfig
     from ..detect.model import Detector, build
@@ -43,7 +44,7 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
         raise InputDataError(f"{source}: frames are {src.size[0]}x{src.size[1]} but camera {camera_path} is "
                              f"{cam.image_size[0]}x{cam.image_size[1]}; give the camera of this video (--camera)")
     t_build = time.perf_counter()
-    scanner = build(det, cam, dcfg, pending)
+    scanner = build(det, cam, dcfg, scan=scan)
     t_build = time.perf_counter() - t_build
     rows = []
     timings: dict[str, float] = {}
@@ -75,7 +76,7 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
             "camera": str(camera_path), "camera_digest": cam.digest(), "model": str(model_path),
             "model_digest": det.digest, "method": dcfg.method, "centre": list(cam.centre),
             "image_size": list(cam.image_size), "frames": n, "detections": len(table),
-            "detect": dcfg_d, "timing": {"seconds": elapsed, "fps": n / elapsed if elapsed > 0 else math.nan,
+            "detect": dcfg_d, "scan": scan, "timing": {"seconds": elapsed, "fps": n / elapsed if elapsed > 0 else math.nan,
                                          "setup_seconds": t_build,
                                          "ms_per_frame": {k: 1000 * v / max(n, 1) for k, v in timings.items()}}}
     write_json(out_meta, meta)
@@ -112,13 +113,15 @@ def _job(kw):
 
 
 def run(ws, cfg, inputs, camera=None, overlay: bool = False, force: bool = False, jobs: int = 1,
-        progress: bool = True, pending: dict | None = None):
+        progress: bool = True, scan: dict | None = None):
     from ..detect.model import Detector, resolve_model
     from ..features.dataset import camera_path_for
     from ..io.frames import discover_sources, sequence_name
 
     dcfg = cfg.detect
-    pend = {**PENDING_FIELDS, **(pending or {})}
+    from ..detect.scan import scan_settings
+
+    pend = {**scan_settings(dcfg), **(scan or {})}
     sources = discover_sources(inputs)
     model_path = resolve_model(ws, dcfg.model, dcfg.method)
     det = Detector.load(model_path)  # fail early on a bad model, for every input at once
@@ -146,14 +149,14 @@ def run(ws, cfg, inputs, camera=None, overlay: bool = False, force: bool = False
         out_csv, out_meta = ws.detections(name), ws.detections_meta(name)
         ov = str(ws.overlays_dir / f"{name}.mp4") if overlay else None
         key = Manifest.make_key({"source": digest_path(src), "camera": digest_path(cam_path), "model": det.digest},
-                                {"detect": asdict(dcfg), "pending": pend}, {"detections": 1})
+                                {"detect": asdict(dcfg), "scan": pend}, {"detections": 1})
         outputs = [out_csv, out_meta] + ([Path(ov)] if ov else [])
         if not force and man.is_current(STAGE, name, key, outputs):
             skipped += 1
             continue
         tasks.append({"name": name, "key": key, "args": dict(source=str(src), camera_path=str(cam_path),
                                                               model_path=str(model_path), dcfg_d=asdict(dcfg),
-                                                              pending=pend, out_csv=str(out_csv),
+                                                              scan=pend, out_csv=str(out_csv),
                                                               out_meta=str(out_meta), overlay=ov)})
     done = {}
     keys = {t["name"]: t["key"] for t in tasks}

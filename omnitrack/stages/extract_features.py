@@ -16,39 +16,32 @@ log = logging.getLogger("omnitrack.extract_features")
 
 STAGE = "extract_features"
 
-# Fields this stage needs that the config section does not define yet (requested from the lead for
-# config/features.py). Until then the stage passes these values explicitly; domain code has no defaults for them.
-PENDING_FIELDS = {
-    "cells_radial": 16,  # polar cells along the radius (feet → head) of a window
-    "cells_angular": 8,  # polar cells across the window's angle
-    "ring_px": 1.5,  # lattice ring spacing in pixels (rings equal in ray angle for parametric cameras)
-    "angle_px": 2.0,  # lattice angle-bin length at the rim in pixels
-    "context_radial": 0.125,  # window margin beyond the feet and the head, as a fraction of the person's length
-    "context_angular": 0.25,  # window margin at each side, as a fraction of the person's angular width
-    "person_height_m": 1.7,  # the standing adult of the neighbourhood mapping model
-    "person_width_m": 0.5,
-    "min_person_px": 24.0,  # people shorter than this (radially, pixels) are not searched for
-}
+GEOMETRY_FIELDS = ("cells_radial", "cells_angular", "ring_px", "angle_px", "context_radial", "context_angular")
+SIZE_FIELDS = ("person_height_m", "person_width_m", "min_person_px")
 
 
-def descriptor_spec(descriptor: str, pending: dict | None = None):
+def descriptor_spec(descriptor: str, fc):
+    """The descriptor spec of config section ``fc`` (``cfg.extract_features``) for ``descriptor``."""
     from ..features.descriptors import RAM_DESCRIPTORS, DescriptorSpec
 
-    pf = {**PENDING_FIELDS, **(pending or {})}
-    kw = {k: pf[k] for k in ("cells_radial", "cells_angular", "ring_px", "angle_px", "context_radial",
-                             "context_angular")}
+    kw = {k: getattr(fc, k) for k in GEOMETRY_FIELDS}
     if descriptor in RAM_DESCRIPTORS:
         return DescriptorSpec.make(descriptor, **kw)
     # the unwrap baseline shares the lattice rings, the context margins and the sample sets
     return DescriptorSpec(descriptor=descriptor, **kw)
 
 
-def sampling_params(cfg, pending: dict | None = None) -> dict:
+def sampling_params(cfg, width_jitter: float = 0.0) -> dict:
+    """Sampling parameters stored with the features and the model (the size geometry travels with the model so
+    detect scans with what it was trained on). ``width_jitter``: extra independent jitter of positives' angular
+    width, ± this fraction (log-uniform; not yet a config field)."""
+    from ..detect.scan import scan_settings
+
     fc = cfg.extract_features
-    pf = {**PENDING_FIELDS, **(pending or {})}
     return {"min_visibility": fc.min_visibility, "jitter": fc.jitter, "polarity_flip": fc.polarity_flip,
             "negatives_per_frame": fc.negatives_per_frame, "frame_step": fc.frame_step,
-            "person_height_m": pf["person_height_m"], "person_width_m": pf["person_width_m"], "min_person_px": pf["min_person_px"],
+            **{k: getattr(fc, k) for k in SIZE_FIELDS}, "width_jitter": float(width_jitter),
+            "angular_factors": list(scan_settings(cfg.detect)["angular_factors"]),  # hard negatives are mined with detect's scan
             "scale_steps": cfg.detect.scale_steps, "scale_step": cfg.detect.scale_step,
             "radial_stride": cfg.detect.radial_stride, "angular_stride": cfg.detect.angular_stride}
 
@@ -88,7 +81,7 @@ def _job(args):
 
 
 def run(ws, cfg, dataset, force: bool = False, jobs: int = 1, progress: bool = True,
-        pending: dict | None = None) -> Path:
+        width_jitter: float | None = None) -> Path:
     from ..features.dataset import read_dataset
     from ..features.sampling import seq_dict
 
@@ -100,8 +93,8 @@ def run(ws, cfg, dataset, force: bool = False, jobs: int = 1, progress: bool = T
     if not refs:
         raise InputDataError(f"dataset {dataset} has no annotated training sequences; give a dataset made by "
                              f"omnitrack synth (its train split) or with annotations/<seq>.json")
-    spec = descriptor_spec(fc.descriptor, pending)
-    p = sampling_params(cfg, pending)
+    spec = descriptor_spec(fc.descriptor, fc)
+    p = sampling_params(cfg, cfg.extract_features.width_jitter if width_jitter is None else width_jitter)
     seqs = [seq_dict(r) for r in refs]
     p["box_correction"] = box_correction(seqs, p)
     out = ws.features(name)

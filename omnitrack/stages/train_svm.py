@@ -72,12 +72,24 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
 
     model.meta = {"name": name, "descriptor": spec_doc["descriptor"]["descriptor"],
                   "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1])}
+    cascade = None
+    fs = spec_doc["descriptor"]
+    if fs.get("descriptor") in ("ram-hog", "ram-gradcode"):
+        from ..detect.scan import calibrate_cascade
+        from ..features.descriptors import DescriptorSpec
+
+        # early rejection at detect time, its threshold from the held-out positives the SVM never saw
+        ho = report["holdout_mask"]
+        yy = np.asarray(y)
+        cascade = calibrate_cascade(model.w, model.b, DescriptorSpec.from_dict(fs), X[ho & (yy > 0)],
+                                    X_neg=X[yy < 0])
+        model.meta["cascade"] = cascade
     model.save(out)
     doc = {**header("omnitrack-model-spec"), "name": name, "method": spec_doc["descriptor"]["descriptor"],
            "feature_spec": spec_doc["descriptor"], "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1]),
            "features": fname, "params": spec_doc["params"], "dataset": spec_doc["dataset"],
            "C": report["C"], "cv_ap": report["cv_ap"], "holdout_ap": report["holdout_ap"],
-           "rounds": report["rounds"], "platt": report["platt"], "holdout": report["holdout"],
+           "rounds": report["rounds"], "platt": report["platt"], "holdout": report["holdout"], "cascade": cascade,
            "train_svm": asdict(sc), "versions": {"omnitrack": __version__, "sklearn": _sk_version()}}
     write_json(mspec, doc)
     man.record(STAGE, name, key, status="done", C=report["C"], cv_ap=report["cv_ap"])

@@ -152,3 +152,93 @@ def test_hog_kernel_jit_off_agrees():
     H2 = K.bin_orientations(gx2, gy2, lat.pix, lat.pbin, lat.cosp, lat.sinp, ones, ones, lat.nbins, 9)
     b = K.hog_windows(K.integral(H2, lat.nr, lat.na), win, 4, 4, 2, 1, 0.2, 1e-3)
     np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def _hog_scan(mount="ceiling", **kw):
+    from omnitrack.detect.scan import RamDetector
+
+    cam = _Cam(mount=mount)
+    lat = PolarLattice.build(cam.centre, cam.image_size, np.linspace(6.0, 46.0, 41), 240)
+    spec = DescriptorSpec.make("ram-hog", cells_radial=8, cells_angular=4, ring_px=1, angle_px=1,
+                               context_radial=0.1, context_angular=0.2)
+    ex = RamExtractor(spec, cam, _sizes(14.0, 30.0), lattice=lat)
+    rng = np.random.default_rng(2)
+    img = rng.integers(0, 255, (96, 96)).astype(np.uint8)
+    w = rng.normal(size=spec.dim).astype(np.float32)
+    model = LinearModel(w, 0.3, -1.0, 0.0, kw.pop("meta", {}))
+    det = RamDetector(ex, model, scale_steps=1, scale_step=1.2, radial_stride=0.25, angular_stride=0.25,
+                      threshold=0.5, nms_iou=0.4, **kw)
+    return det, ex, img, w, spec
+
+
+def test_cascade_rejects_exactly_the_windows_below_the_stage1_threshold():
+    from omnitrack.detect.scan import calibrate_cascade, cascade_rows
+
+    det0, ex, img, w, spec = _hog_scan()
+    X = ex.describe_windows(ex.integral(img), det0.windows)
+    full = X @ w + 0.3
+    rows = cascade_rows(w, spec, 0.25)
+    nbr = (spec.cells_radial - spec.block) // spec.block_stride + 1
+    assert len(rows) == math.ceil(0.25 * nbr) and np.all(np.diff(rows) > 0)
+    per = spec.dim // nbr
+    dims = (rows[:, None] * per + np.arange(per)).ravel()
+    part = X[:, dims] @ w[dims] + 0.3
+    cas = calibrate_cascade(w, 0.3, spec, X, quantile=0.5, min_score=None)  # the "positives": every window
+    assert cas["t1"] == pytest.approx(np.quantile(part, 0.5), abs=1e-4)
+    det, *_ = _hog_scan(meta={"cascade": cas})
+    f = det.scores(img)
+    passed = np.isfinite(f)
+    assert 0.3 < passed.mean() < 0.7
+    np.testing.assert_allclose(f[passed], full[passed], atol=2e-4)
+    assert np.all(part[~passed] < cas["t1"] + 1e-4) and np.all(part[passed] >= cas["t1"] - 1e-4)
+    # positives the full model rejects do not lower the threshold
+    hi = calibrate_cascade(w, 0.3, spec, X, quantile=0.5, min_score=float(np.median(full)))
+    assert hi["n_pos"] == int(np.sum(full >= np.median(full))) and hi["t1"] >= cas["t1"]
+    # the cascade is off on request, and for models without one
+    f_off = _hog_scan(meta={"cascade": cas}, cascade=False)[0].scores(img)
+    np.testing.assert_allclose(f_off, full, atol=2e-4)
+
+
+def test_scan_widths_are_not_quantised_by_the_lattice():
+    det, ex, img, w, spec = _hog_scan()
+    lat = ex.lattice
+    for (i0, i1, ncols, step), r in zip(det.rows, range(len(det.rows))):
+        b = det.boxes[det.row_of == r]
+        # the window's angular width is nca of ncols columns, whatever ncols is (no divisor of na needed)
+        np.testing.assert_allclose(b[:, 1] * (1 + 2 * spec.context_angular), 2 * math.pi * 4 / ncols, rtol=1e-9)
+    assert any(lat.na % n for n in det.rows[:, 2])
+
+
+def test_local_search_only_improves_and_returns_real_window_scores():
+    det, ex, img, w, spec = _hog_scan(width_search=(0.7, 1.0, 1.3), shift_search=(-0.1, 0.0, 0.1))
+    S = ex.integral(img)
+    boxes = det.boxes[::97][:6]
+    f0 = ex.describe(S, boxes) @ w + 0.3
+    nb, nf = det.local_search(S, boxes, f0.astype(float))
+    assert np.all(nf >= f0 - 1e-6) and np.any(nf > f0)
+    np.testing.assert_allclose(ex.describe(S, nb) @ w + 0.3, nf, atol=1e-4)
+    np.testing.assert_allclose(nb[:, 2:], boxes[:, 2:])  # radii untouched
+
+
+def test_detect_uses_the_models_geometry_not_the_config(tmp_path):
+    from omnitrack.detect.model import Detector, size_params
+    from omnitrack.workspace import digest_obj, header, write_json
+
+    spec = DescriptorSpec.make("ram-hog", cells_radial=8, cells_angular=4, ring_px=1, angle_px=1,
+                               context_radial=0.1, context_angular=0.2)
+    fs = spec.to_dict()
+    dg = digest_obj(fs)
+    LinearModel(np.zeros(spec.dim, np.float32), 0.0, -1.0, 0.0, {"spec_digest": dg}).save(tmp_path / "svm.npz")
+    doc = {**header("omnitrack-model-spec"), "method": "ram-hog", "feature_spec": fs, "spec_digest": dg,
+           "dim": spec.dim, "params": {"person_height_m": 1.4, "person_width_m": 0.4, "min_person_px": 30.0}}
+    write_json(tmp_path / "spec.json", doc)
+    assert size_params(Detector.load(tmp_path)) == {"person_height_m": 1.4, "person_width_m": 0.4,
+                                                    "min_person_px": 30.0}
+    # a model from before the geometry was stored: the config section's defaults (what it was trained with)
+    write_json(tmp_path / "spec.json", {**doc, "params": {}})
+    from omnitrack.config.features import FeaturesConfig
+
+    d = FeaturesConfig()
+    assert size_params(Detector.load(tmp_path)) == {"person_height_m": d.person_height_m,
+                                                    "person_width_m": d.person_width_m,
+                                                    "min_person_px": d.min_person_px}

@@ -307,3 +307,67 @@ def test_polar_nms_matches_naive_greedy_with_wrap():
         dead |= iou[i] > 0.4
     assert list(got) == keep
     assert sum(1 for i in keep if i < 4) == 1  # the four boxes around θ = 0 are one detection
+
+
+# ------------------------------------------------------------------------------------------ the fused fast path
+def test_unsigned_angle_matches_atan2_mod_pi():
+    rng = np.random.default_rng(5)
+    gt, gr = rng.normal(size=(2, 5000)) * rng.choice([1e-3, 1.0, 300.0], (2, 5000))
+    gt = np.r_[gt, 0.0, 0.0, 1.0, -1.0, 1.0, -1e-9, 2.0]  # the axes, the diagonal, a tiny negative tangent
+    gr = np.r_[gr, 1.0, -1.0, 0.0, 0.0, 1.0, -1.0, -2.0]
+    got = np.array([K.unsigned_angle(a, b) for a, b in zip(gt, gr)])
+    want = np.mod(np.arctan2(gt, gr), math.pi)
+    err = np.abs(got - want)
+    assert np.all(np.minimum(err, math.pi - err) < 1e-5)
+    assert np.all((got >= 0) & (got < math.pi))
+
+
+@pytest.mark.parametrize("case", ["plain", "image_borders", "mirror_centre"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_fused_binning_equals_gradients_then_binning(case, dtype):
+    ikw, lkw, _ = EDGE_CASES[case]
+    img = donut_image(dtype=dtype, **ikw)
+    lat = lattice(**lkw)
+    rng = np.random.default_rng(0)
+    fr, ft = rng.uniform(0.5, 2.0, (2, len(lat.pix))).astype(np.float32)  # the gradient-coding Jacobians
+    gx, gy = K.gradients(img)
+    want = K.bin_orientations(gx, gy, lat.pix, lat.pbin, lat.cosp, lat.sinp, fr, ft, lat.nbins, 9)
+    got = np.empty_like(want)
+    K.bin_image_orientations_into(got, img, lat.pix, lat.pbin, lat.cosp, lat.sinp, fr, ft)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=2e-3)
+    assert got.sum() > 0
+
+
+def test_lattice_pixels_are_visited_in_bin_order():
+    lat = lattice()
+    assert np.all(np.diff(lat.pbin) >= 0)
+
+
+def test_fractional_windows_reduce_to_integer_ones_and_rotate():
+    """A window with denominator ``den`` whose bins are multiples of it is the integer window; and a fractional
+    window turned by 90° (a0 + den·na/4) describes the rotated frame identically."""
+    size = 64
+    c = ((size - 1) / 2, (size - 1) / 2)
+    img = donut_image(size=size, centre=c, seed=3)
+    lat = PolarLattice.build(c, (size, size), np.linspace(3.0, 31.0, 15), 64)
+    spec = DescriptorSpec.make("ram-hog", cells_radial=4, cells_angular=4, ring_px=1, angle_px=1,
+                               context_radial=0.0, context_angular=0.0)
+    ex = RamExtractor(spec, cam=None, lattice=lat)
+    S = ex.integral(img).copy()
+    w6 = np.array([[2, 12, 5, 12, 0, 0], [2, 12, 60, 8, 1, 1]], np.int64)
+    w7 = np.c_[w6[:, :2], 3 * w6[:, 2:4], w6[:, 4:], np.full(2, 3)]
+    np.testing.assert_array_equal(ex.describe_windows(S, w7), ex.describe_windows(S, w6))
+    # cell corners at round((a0 + v·naw/nca) / den): 64 bins in 11 columns, starting at column 3
+    frac = np.array([[2, 12, 3 * 64, 4 * 64, 0, 0, 11]], np.int64)
+    cells = K.cell_sums(S, frac, 4, 4, True)[0]
+    corners = [int(math.floor((3 + v) * 64 / 11 + 0.5)) for v in range(5)]
+    want = K.cell_sums(S, np.array([[2, 12, corners[0], corners[-1] - corners[0], 0, 0]], np.int64), 4, 1, True)
+    np.testing.assert_allclose(cells.sum(axis=1), want[0, :, 0], rtol=1e-12)
+    for v in range(4):
+        one = K.cell_sums(S, np.array([[2, 12, corners[v], corners[v + 1] - corners[v], 0, 0]], np.int64), 4, 1,
+                          True)[0, :, 0]
+        np.testing.assert_allclose(cells[:, v], one, rtol=1e-12)
+    rot = np.ascontiguousarray(np.rot90(img, k=-1))
+    frac90 = frac.copy()
+    frac90[:, 2] += 11 * 16  # + na/4 bins = 16 · den
+    np.testing.assert_allclose(ex.describe_windows(ex.integral(rot), frac90), ex.describe_windows(S, frac), atol=1e-6)
