@@ -6,6 +6,11 @@ temperature range), so **polarity** is physical: a "switched" sequence has a bac
 (hot day), which renders people darker. Noise includes column fixed-pattern noise, blur is stronger (thermal optics).
 Both: the blind centre disc shows the camera's dark reflection and the area outside the mirror rim is near black,
 as real catadioptric rigs show them (a fisheye has no blind disc, only the dark outside of the lens circle).
+
+Optional real-camera degradations (:class:`Degrade`, drawn per sequence from its own generator when the preset asks
+for them, so the other draws of a sequence do not change): a lighting gradient across the image, low resolution
+(render → downscale → upscale, the thermal cores of 160–384 px), thermal halo (the dark/bright ring an AGC /
+sharpening stage leaves around warm bodies: an unsharp mask with a wide kernel), and JPEG compression blocks.
 """
 
 from __future__ import annotations
@@ -35,6 +40,37 @@ class Look:
     vignetting: float  # fractional darkening at the rim
     rim_level: float  # brightness outside the rim (0..1)
     disc_level: float  # brightness of the blind centre disc
+
+
+@dataclass(frozen=True)
+class Degrade:
+    """Per-sequence real-camera degradations applied in :func:`finish` (all off = the plain render)."""
+
+    gradient: tuple = (0.0, 0.0)  # multiplicative lighting gradient: (amplitude 0..1, direction in rad)
+    lowres: float = 1.0  # render scale before the upscale back to full size (1 = full resolution)
+    halo: float = 0.0  # unsharp-mask strength of the thermal halo (0 = none)
+    halo_sigma: float = 0.0  # its kernel sigma in pixels
+    jpeg: int = 0  # JPEG quality of the compression round trip (0 = lossless)
+
+
+NO_DEGRADE = Degrade()
+
+
+def random_degrade(rng: np.random.Generator, modality: str, size: int) -> Degrade:
+    """Draw a sequence's degradations (used by presets with ``degrade``)."""
+    amp = float(rng.uniform(0.0, 0.5)) if rng.random() < 0.6 else 0.0
+    direction = float(rng.uniform(0.0, 2 * np.pi))
+    lowres = 1.0
+    halo = sigma = 0.0
+    if modality == "thermal":
+        if rng.random() < 0.6:
+            lowres = float(min(1.0, rng.uniform(160.0, 384.0) / size))
+        if rng.random() < 0.6:
+            halo, sigma = float(rng.uniform(0.3, 1.2)), float(rng.uniform(0.02, 0.06) * size)
+    elif rng.random() < 0.3:
+        lowres = float(rng.uniform(0.5, 0.8))
+    jpeg = int(rng.integers(30, 90)) if rng.random() < 0.7 else 0
+    return Degrade((amp, direction), lowres, halo, sigma, jpeg)
 
 
 def random_look(rng: np.random.Generator, modality: str, switched: bool, cfg) -> Look:
@@ -78,7 +114,8 @@ def _rmap(camera, shape):
     return _CACHE[key]
 
 
-def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.random.Generator) -> np.ndarray:
+def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.random.Generator,
+           degrade: Degrade = NO_DEGRADE) -> np.ndarray:
     """Kernel radiance (H, W, 3) float → uint8 BGR frame (thermal: three equal channels)."""
     from ..kernels.render import quantize, tone_map
 
@@ -91,10 +128,23 @@ def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.rando
     tone_map(img, valid, rr, thermal, float(lo), float(hi), float(look.contrast),
              np.asarray(look.white_balance, np.float64), float(look.exposure), lut, float(look.vignetting),
              float(camera.annulus[0]), float(camera.annulus[1]), float(look.disc_level), float(look.rim_level), val)
-    if look.blur > 0:
-        import cv2
+    import cv2
 
+    if degrade.gradient[0] > 0:
+        amp, ang = degrade.gradient
+        u = ((np.arange(w, dtype=np.float32) - camera.centre[0])[None, :] * np.float32(np.cos(ang))
+             + (np.arange(h, dtype=np.float32) - camera.centre[1])[:, None] * np.float32(np.sin(ang)))
+        g = np.float32(1.0) + np.float32(amp) * u / np.float32(max(camera.annulus[1], 1.0))
+        val *= np.clip(g, 0.2, 2.0)[:, :, None]
+    if degrade.halo > 0 and degrade.halo_sigma > 0:
+        val = val + np.float32(degrade.halo) * (val - cv2.GaussianBlur(val, (0, 0), degrade.halo_sigma))
+        np.clip(val, 0.0, 1.0, out=val)
+    if look.blur > 0:
         val = cv2.GaussianBlur(val, (0, 0), look.blur)
+    if degrade.lowres < 1.0:
+        sw, sh = max(8, int(round(w * degrade.lowres))), max(8, int(round(h * degrade.lowres)))
+        val = cv2.resize(cv2.resize(val, (sw, sh), interpolation=cv2.INTER_AREA), (w, h),
+                         interpolation=cv2.INTER_LINEAR)
     seed = int(rng.integers(0, 2 ** 62))
     if thermal:
         col = rng.standard_normal(w) * look.fpn
@@ -104,4 +154,8 @@ def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.rando
         chroma = look.noise * 0.5
     out = np.empty((h, w, 3), np.uint8)
     quantize(val, seed, float(look.noise), col, float(chroma), out)
+    if degrade.jpeg:
+        ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(degrade.jpeg)])
+        if ok:
+            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)
     return out

@@ -41,10 +41,14 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "rigs": [("hyperbolic", "ceiling")], "height": (2.5, 3.5), "boards": 0},
     "thermal": {"size": (640,), "frames": 200, "n_train": 6, "n_test": 3, "modality": "thermal",
                 "rigs": [("hyperbolic", "ceiling")], "height": (2.5, 3.5), "boards": 0},
+    # mixed: the varied set the shipped model trains on: overhead fisheye weighted up (the real footage users
+    # bring), low to high ceilings (people fill more or fewer pixels), crowds, and real-camera degradations
+    # (lighting gradient, low-res thermal, thermal halo, JPEG blocks; appearance.Degrade)
     "mixed": {"size": (640, 1024), "frames": 150, "n_train": 8, "n_test": 4, "modality": "mixed",
               "rigs": [("hyperbolic", "ceiling"), ("parabolic", "ceiling"), ("fisheye", "ceiling"),
-                       ("hyperbolic", "floor"), ("fisheye", "floor")],
-              "height": (2.4, 3.6), "floor_height": (0.6, 1.2), "boards": 0},
+                       ("fisheye", "ceiling"), ("hyperbolic", "floor"), ("fisheye", "floor")],
+              "height": (2.3, 4.2), "floor_height": (0.6, 1.2), "people": (2, 16), "clutter": (8, 22),
+              "degrade": True, "boards": 0},
     "boards": {"size": (640,), "frames": 0, "n_train": 0, "n_test": 0, "modality": "visible",
                "rigs": [("hyperbolic", "ceiling")], "height": (2.8, 2.8), "boards": 12},
 }
@@ -56,7 +60,14 @@ def _default_people():
     return tuple(SynthConfig.__dataclass_fields__["people"].default)
 
 
+def _default_clutter():
+    from ..config.synth import SynthConfig
+
+    return tuple(SynthConfig.__dataclass_fields__["clutter"].default)
+
+
 _DEFAULT_PEOPLE = _default_people()  # a preset's own people range applies unless the user changed synth.people
+_DEFAULT_CLUTTER = _default_clutter()  # likewise its clutter range (preset key "clutter")
 
 
 def _pick(rng, n: int) -> int:
@@ -116,7 +127,9 @@ def make_specs(cfg, user_camera=None, splits=("train", "test")) -> list[dict[str
                     "polarity": "switched" if m == "thermal-switched" else "normal",
                     "frames": int(cfg.frames or p["frames"]),
                     "fps": float(cfg.fps), "people": int(rng.integers(lo, hi + 1)),
-                    "seed": int(rng.integers(0, 2 ** 31 - 1))}
+                    "seed": int(rng.integers(0, 2 ** 31 - 1)), "degrade": bool(p.get("degrade", False))}
+            if "clutter" in p and tuple(cfg.clutter) == _DEFAULT_CLUTTER:
+                spec["clutter"] = [int(v) for v in p["clutter"]]
             if spec["switched"]:
                 spec["name"] += "_switched"
             if user_camera is not None:

@@ -79,7 +79,8 @@ def build_world(spec: dict, camera, cfg) -> SequenceWorld:
     thermal = spec["modality"] == "thermal"
     look = appearance.random_look(rng, spec["modality"], bool(spec.get("switched", False)), cfg)
     room = S.random_room(rng, float(camera.height_m), camera.mount, look.t_bg)
-    n_clutter = int(rng.integers(cfg.clutter[0], cfg.clutter[1] + 1))
+    clo, chi = spec.get("clutter") or cfg.clutter  # a preset may ask for busier rooms
+    n_clutter = int(rng.integers(clo, chi + 1))
     objects = S.random_clutter(rng, room, n_clutter, look.t_bg)
     lights = S.random_lights(rng, room) if not thermal else np.zeros((0, 4))
     sc = S.Scene(room, objects, lights, look.ambient, look.falloff, np.array([0.0, 0.0, camera.height_m]))
@@ -142,10 +143,12 @@ def iter_frames(spec: dict, camera, cfg, table: RayTable | None = None
     shade = appearance.shade_params(world.look)
     noise_rng = np.random.default_rng([int(spec["seed"]), 1])
     ntex = noise_texture(np.random.default_rng([int(spec["seed"]), 2]))
+    degrade = (appearance.random_degrade(np.random.default_rng([int(spec["seed"]), 3]), world.look.modality,
+                                         int(max(camera.image_size))) if spec.get("degrade") else appearance.NO_DEGRADE)
     for f, poses in enumerate(world.poses):
         prims, n_p, blobs, parts_list = S.frame_tables(world.scene, world.bodies, poses, thermal)
         out = render_tables(table, prims, n_p, room, room_mat, world.scene.lights, shade, blobs, ntex)
-        img = appearance.finish(out.img, table.valid, world.look, camera, noise_rng)
+        img = appearance.finish(out.img, table.valid, world.look, camera, noise_rng, degrade)
         gt = []
         boxes = people_boxes(camera, parts_list, cfg.min_in_annulus)
         for k, (body, parts) in enumerate(zip(world.bodies, parts_list)):
