@@ -11,6 +11,21 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+DETECT_METHODS = ("ram-hog", "ram-gradcode", "unwrap-hog")
+
+
+def prepare_detect(work: Path, env: dict) -> list[str]:
+    """The detection benchmark compares trained models on the same frames: render the demo dataset and train each
+    method on its train split once (reused by later runs); return the extra arguments of bench_detect.py."""
+    data, ws = work / "data", work / "ws"
+    omni = [sys.executable, "-m", "omnitrack", "-q", "-w", str(ws)]
+    if not (data / "dataset.yaml").exists():
+        subprocess.run(omni + ["synth", str(data), "--preset", "demo", "--jobs", "2"], env=env, check=True)
+    for m in DETECT_METHODS:
+        if not (ws / "models" / m / "svm.npz").exists():
+            subprocess.run(omni + ["extract-features", str(data), "--descriptor", m], env=env, check=True)
+            subprocess.run(omni + ["train-svm", "--features", m], env=env, check=True)
+    return ["--dataset", str(data), "--workspace", str(ws), "--methods", ",".join(DETECT_METHODS)]
 
 
 def main() -> int:
@@ -31,7 +46,8 @@ def main() -> int:
         name = s.stem.removeprefix("bench_")
         table = out / f"{name}.md"
         print(f"=== {s.name}", flush=True)
-        res = subprocess.run([sys.executable, str(s), "--out", str(table)], env=env)
+        extra = prepare_detect(out / "_work", env) if name == "detect" else []
+        res = subprocess.run([sys.executable, str(s), "--out", str(table), *extra], env=env)
         if res.returncode != 0:
             rc = 1
             parts.append(f"\n## {name}\n\nFAILED (exit {res.returncode})\n")
