@@ -265,7 +265,9 @@ def _smallest_positive_root(a: float, b: float, c: float) -> float:
     if disc < 0:
         return math.inf
     sq = math.sqrt(disc)
-    roots = [(-b - sq) / (2 * a), (-b + sq) / (2 * a)]
+    # cancellation-free form (a may be tiny, e.g. k2 = 1e-75): q = -(b + sign(b)·sq)/2, roots q/a and c/q
+    q = -0.5 * (b + math.copysign(sq, b))
+    roots = [q / a if q != 0 else math.inf, c / q if q != 0 else math.inf]
     pos = [t for t in roots if t > 0]
     return min(pos) if pos else math.inf
 

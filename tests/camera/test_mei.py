@@ -131,3 +131,13 @@ def test_ray_pixel_ray_round_trip_hypothesis(xi, k1, k2, p1, p2, alpha, phi):
         assert j11 * j22 - j12 ** 2 < 1e-3 or xi > 1
         return
     assert np.abs(cam.project(back) - pix).max() < 1e-6
+
+
+def test_fold_radius_is_stable_for_tiny_k2():
+    """Regression (found by hypothesis): k2 = 2e-75 made the fold radius of 1 + 3k1 t + 5k2 t² = 0 cancel to
+    garbage, so project() imaged rays beyond the fold that unproject() then refused."""
+    a = MeiCamera(xi=0.25, fx=300, fy=290, s=0.3, k1=-0.125, k2=2.3e-75, image_size=(1000, 1000), centre=(500, 500))
+    b = MeiCamera(xi=0.25, fx=300, fy=290, s=0.3, k1=-0.125, k2=0.0, image_size=(1000, 1000), centre=(500, 500))
+    assert a._r2_fold == pytest.approx(b._r2_fold, rel=1e-12) == pytest.approx(1 / 0.375)
+    ray = rays_at([1.625], [0.0])
+    assert np.isnan(a.project(ray)).all()
