@@ -404,7 +404,7 @@ def track(obj: _Ctx, inputs, tracker, detections_only, detections, split, overla
             _require_exists(detections, "detections file")
         cfg = _with_cfg(cfg, "track", tracker=tracker)
         _write_resolved(ws, cfg)
-        res = mod.run(ws, cfg.track, inputs=_expand_split(inputs, split) if inputs else [],
+        res = mod.run(ws, cfg, inputs=_expand_split(inputs, split) if inputs else [],
                       detections_only=detections_only, tracker=tracker,
                       detections=detections, jobs=jobs, force=force, overlay=overlay, progress=obj.progress)
         if res is not None and not isinstance(res, dict):

@@ -50,6 +50,8 @@ class TrackConfig:
     obs_size_sigma: float = 0.2          # detection likelihood std of log scale
     obs_floor: float = 1e-3              # likelihood floor (clutter / outlier term)
     kappa: float = 3.0                   # sharpening exponent of the appearance posterior, p^κ
+    appearance_seen: float = 0.01        # with a matched detection: use the appearance only if the cloud's best P >= this
+    appearance_min: float = 0.9          # without one: update from the appearance alone if its best P >= this, else coast
     # --- association and lifecycle (both trackers) ----------------------------------------------------------------
     gate: float = 0.8                    # association gate: normalised distance in person sizes
     gate_growth: float = 0.1             # gate widening per missed frame (lost tracks), person sizes
@@ -89,7 +91,8 @@ class TrackConfig:
             if not getattr(self, k) > 0:
                 bad(k, getattr(self, k), "a value > 0")
         for k in ("min_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
-                  "iou_threshold", "mix_cv", "mix_rw", "mix_stop"):
+                  "iou_threshold", "mix_cv", "mix_rw", "mix_stop", "appearance_min",
+                  "appearance_seen"):
             if not 0 <= getattr(self, k) <= 1:
                 bad(k, getattr(self, k), "a value in [0, 1]")
         if abs(self.mix_cv + self.mix_rw + self.mix_stop - 1.0) > 1e-6:

@@ -1,6 +1,7 @@
 """``omnitrack track``: detections/<seq>.csv (or external MOT / rotated-box files) → tracks/<seq>.{csv,mot.txt,json}.
 
-Each sequence is a pure function of (its detections, the camera, the ``track`` config section); sequences run in a
+Each sequence is a pure function of (its detections, the camera, the ``track`` config section, and without
+``--detections-only`` the frames and the detector model of the appearance term); sequences run in a
 process pool with ``jobs > 1``; a failing sequence is reported and the others complete (BatchError at the end).
 """
 
@@ -519,8 +520,26 @@ def track_one(job: dict) -> dict:
     else:
         frames = range(0)
     rng = np.random.default_rng([cfg.seed, zlib.crc32(seq.encode())])
+    appearance = None
+    app = job.get("appearance")
+    if app is not None and cfg.tracker == "polar-pf":
+        from .. import camera as cam
+        from ..detect.model import Detector
+        from ..io.frames import open_source
+        from ..track.appearance import SequentialFrames, appearance_for_camera
+
+        app_cam = cam.load(app["camera"])
+        src = open_source(app["source"])
+        if src.size is not None and tuple(src.size) != tuple(app_cam.image_size):
+            from ..errors import InputDataError
+
+            raise InputDataError(f"{app['source']}: frames are {src.size[0]}x{src.size[1]} but camera "
+                                 f"{app['camera']} is {app_cam.image_size[0]}x{app_cam.image_size[1]}; give the "
+                                 f"camera of this video")
+        reader = SequentialFrames(src.frames(), name=seq)
+        appearance = appearance_for_camera(Detector.load(app["model"]), app_cam, reader)
     tr = track_sequence(det, cfg, centre, camera=camera if cfg.tracker == "polar-pf" else None, frames=frames,
-                        rng=rng)
+                        rng=rng, appearance=appearance)
     out = job["outputs"]
     tables.write_tracks(out["csv"], tr)
     lines = []
@@ -536,10 +555,68 @@ def track_one(job: dict) -> dict:
             "config_digest": job["config_digest"], "inputs": job["inputs"], "centre": list(centre),
             "radial": "elevation" if (camera is not None and cfg.tracker == "polar-pf"
                                       and getattr(camera, "is_parametric", False)) else "radius",
-            "observation": "detections", "n_frames": len(frames), "n_tracks": int(len(np.unique(tr["track_id"]))),
+            "observation": "detections+appearance" if appearance is not None else "detections",
+            **({"appearance": {"model": app["model"], "source": app["source"], "camera": app["camera"],
+                               "histograms": appearance.n_frames, "windows": appearance.n_windows,
+                               "seconds_histogram": round(appearance.seconds_histogram, 3),
+                               "seconds_windows": round(appearance.seconds_windows, 3),
+                               "seconds_decode": round(reader.decode_seconds, 3)}} if appearance is not None else {}),
+            "n_frames": len(frames), "n_tracks": int(len(np.unique(tr["track_id"]))),
             "n_rows": int(len(tr)), "seconds": round(time.perf_counter() - t0, 3)}
     write_json(out["json"], meta)
     return meta
+
+
+class _AppearanceModel:
+    """Resolves, per sequence, what the appearance term needs: the detector model (the one named in
+    ``detections/<seq>.json``, else ``detect.model`` / the workspace's trained model / the shipped default), the
+    frames (a CLI input, else the sidecar's ``source``) and the camera (the workspace's, else the sidecar's)."""
+
+    def __init__(self, ws: Workspace, cfg):
+        self.ws = ws
+        dsec = getattr(cfg, "detect", None)
+        self.model_name = getattr(dsec, "model", "") if dsec is not None else ""
+        self.method = getattr(dsec, "method", "ram-hog") if dsec is not None else "ram-hog"
+        self._digests: dict[str, str] = {}
+
+    def _model(self, j) -> Path:
+        from ..detect.model import resolve_model
+
+        named = j.get("det_model")
+        if named and (Path(named) / "svm.npz").exists():
+            return Path(named)
+        if named:
+            log.warning("track: %s: the detections' model %s is gone; scoring particle windows with the configured "
+                        "model instead", j["sequence"], named)
+        return resolve_model(self.ws, self.model_name, self.method)
+
+    def for_job(self, j, source, camera) -> dict:
+        from ..io.frames import is_source
+        from ..workspace import digest_path
+
+        seq = j["sequence"]
+        src = Path(source) if source is not None else (Path(j["frames_dir"]) if j.get("frames_dir") else None)
+        if src is None or not src.exists() or not is_source(src):
+            where = f"the detections name source {src}, which is not a video or frame folder" if src else \
+                "no frames are known for it"
+            raise MissingArtefactError(f"{seq}: the appearance term re-reads the frames but {where}; give the "
+                                       f"sequence's video or frame folder as an input, or use --detections-only")
+        cam_path = self.ws.camera if camera is not None else (Path(j["det_camera"]) if j.get("det_camera") else None)
+        if cam_path is None or not cam_path.exists():
+            raise MissingArtefactError(f"{seq}: no camera for the appearance term (no {self.ws.camera}, and the "
+                                       f"detections name none); add camera.yaml or use --detections-only")
+        model = self._model(j)
+        key = str(model)
+        if key not in self._digests:
+            from ..detect.model import Detector
+
+            self._digests[key] = Detector.load(model).digest
+        if j.get("det_model_digest") and Path(j.get("det_model") or "") == model \
+                and j["det_model_digest"] != self._digests[key]:
+            log.warning("track: %s: model %s changed since detect ran; rerun detect for matching detections", seq,
+                        model)
+        return {"model": str(model), "source": str(src), "camera": str(cam_path),
+                "digest": digest_obj([self._digests[key], digest_path(src), digest_file(cam_path)])}
 
 
 def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: str | None = None,
@@ -548,7 +625,13 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
     """Track every sequence of ``detections/`` (or the external ``detections`` file/folder).
 
     ``inputs`` restricts to these sequences: names (or detections CSV paths), or frame sources — videos, frame
-    folders, folders of them, dataset folders — which also give the frames for ``overlay``. ``tracker`` overrides
+    folders, folders of them, dataset folders — which also give the frames for ``overlay`` and the appearance term.
+
+    Without ``detections_only`` the polar PF also observes the SVM's Platt posterior at every particle's window
+    (:mod:`omnitrack.track.appearance`): the model named in ``detections/<seq>.json`` (else ``detect.model`` when
+    ``cfg`` is a whole Config, else the workspace's ``models/ram-hog`` or the shipped default), the frames of the
+    input or of the sidecar's ``source``, and the workspace camera or the sidecar's ``camera``; a sequence whose frames
+    cannot be found fails (use ``detections_only``). The meta records ``"observation": "detections+appearance"``. ``tracker`` overrides
     ``track.tracker``. Without a camera.yaml only ``detections_only`` works; the centre then comes from
     ``detections/<seq>.json`` (key ``centre``) or ``centre``; for external ``detections`` see
     :func:`_detections_from_external`. ``overlay`` writes ``overlays/<seq>.tracks.mp4`` (omni frame with sector
@@ -560,13 +643,7 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
     if tracker is not None:
         sec = dataclasses.replace(sec, tracker=tracker)
     camera = _load_camera(ws)
-    if camera is None and not detections_only:
-        raise MissingArtefactError(f"camera not found at {ws.camera}; run `omnitrack calibrate` (or write an "
-                                   f"annulus camera.yaml), or track from detections alone with --detections-only")
-    if not detections_only:
-        # the frame-based appearance observation (SVM posterior at each particle's window) belongs to the detector;
-        # until it exists the filter observes detections only, and the meta says so
-        log.warning("track: appearance likelihood not available in this build; tracking from detections only")
+    app_model = None if detections_only else _AppearanceModel(ws, cfg)
     cam_centre = tuple(map(float, camera.centre)) if camera is not None else None
     cam_digest = digest_file(ws.camera) if camera is not None else "none"
     jobs_in: list[dict] = []
@@ -582,7 +659,7 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
                 continue
             c = e["centre"]
             jobs_in.append({"sequence": seq, "detections": e["table"], "n_frames": e["n_frames"], "centre": c,
-                            "frames_dir": e["frames_dir"], "fps": e["fps"],
+                            "frames_dir": e["frames_dir"], "fps": e["fps"], "det_camera": None, "det_model": None,
                             "inputs": {"detections": e["digest"], "camera": cam_digest,
                                        "centre": f"{c[0]:.4f},{c[1]:.4f}"}})
     else:
@@ -604,7 +681,14 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
             src = meta.get("source")
             jobs_in.append({"sequence": p.stem, "detections_path": str(p), "n_frames": int(meta.get("n_frames", 0)),
                             "centre": c, "frames_dir": str(src) if isinstance(src, str) else None,
+                            "det_camera": meta.get("camera"), "det_model": meta.get("model"),
+                            "det_model_digest": meta.get("model_digest"),
                             "inputs": {"detections": digest_file(p), "camera": cam_digest}})
+    if app_model is not None and camera is None and not any(
+            j.get("det_camera") and Path(j["det_camera"]).exists() for j in jobs_in):
+        raise MissingArtefactError(f"camera not found at {ws.camera} (nor in the detections' sidecars); run "
+                                   f"`omnitrack calibrate` (or write an annulus camera.yaml), or track from "
+                                   f"detections alone with --detections-only")
     section_dict = dataclasses.asdict(sec)
     cdig = digest_obj(section_dict)
     man = ws.manifest()
@@ -618,6 +702,14 @@ def run(ws: Workspace, cfg, inputs=(), detections_only: bool = False, tracker: s
                                      f"add camera.yaml or give the centre")
             continue
         j["outputs"] = {"csv": str(ws.tracks(seq)), "mot": str(ws.tracks_mot(seq)), "json": str(ws.tracks_meta(seq))}
+        j["appearance"] = None
+        if app_model is not None and sec.tracker == "polar-pf":
+            try:
+                j["appearance"] = app_model.for_job(j, sources.get(seq), camera)
+            except OmnitrackError as exc:
+                result["failed"][seq] = str(exc)
+                continue
+            j["inputs"] = {**j["inputs"], "appearance": j["appearance"]["digest"]}
         j["key"] = Manifest.make_key(j["inputs"], section_dict, {"omnitrack-tracks-meta": TRACKS_VERSION})
         j["cfg"] = sec
         j["config_digest"] = cdig

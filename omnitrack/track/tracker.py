@@ -21,7 +21,7 @@ import numpy as np
 
 from ..geometry import angle_diff, from_polar, wrap_angle
 from ..io.tables import TRACK_DTYPE
-from .likelihood import DetectionLikelihood, combine, person_size, polar_offsets
+from .likelihood import DetectionLikelihood, person_size, polar_offsets
 from .motion import radial_map
 from .particle_filter import ParticleFilter
 
@@ -68,6 +68,9 @@ class _Manager:
     def estimate_box(self, track) -> tuple:
         raise NotImplementedError
 
+    def observe(self, frame: int) -> None:
+        """Called once per frame after every track's prediction, before association (frame-wide observations)."""
+
     # --- per frame ----------------------------------------------------------------------------------------------
     def step(self, frame: int, boxes, probs) -> None:
         from scipy.optimize import linear_sum_assignment
@@ -79,6 +82,7 @@ class _Manager:
         boxes, probs = boxes[keep], probs[keep]
         for t in self.tracks:
             t.model.predict(frame)
+        self.observe(frame)
         matched_t, matched_d = [], []
         if self.tracks and len(boxes):
             c = self.cost(self.tracks, boxes)
@@ -258,6 +262,7 @@ class _PolarModel:
                                  motion=mgr.motion)
         self.dtheta = float(box[1])
         self.est = None
+        self.app = None  # (frame, posterior (N,) or None) set by PolarTracker.observe
 
     def predict(self, frame):
         self.pf.predict()
@@ -277,9 +282,16 @@ class _PolarModel:
         self.dtheta = float(box[1])
         det = DetectionLikelihood(box[None], [prob], cfg.obs_sigma, cfg.obs_size_sigma, cfg.obs_floor,
                                   cfg.min_size_px)
-        app = self.mgr.appearance
-        lik = combine(frame, self.pf.windows(), det, app, cfg.kappa)
-        self.pf.update(lik, peak=det.peak)
+        lik = det(frame, self.pf.windows())
+        peak = det.peak
+        p = self._posterior(frame)
+        # the appearance counts only when the model sees something person-like somewhere in the cloud: a posterior
+        # ~0 everywhere (a look the model does not know) would otherwise rank the particles by noise
+        app = self.appearance_term(frame) if p is not None and float(p.max()) >= cfg.appearance_seen else None
+        if app is not None:
+            lik = lik * app
+            peak *= float(app.max())  # the trouble test then measures how well the cloud covers the detection
+        self.pf.update(lik, peak=peak)
         if after_miss and self.pf.last_max_lik < cfg.lik_low:
             # the cloud does not cover the associated detection after misses: re-seed it there,
             # keeping the velocity estimate
@@ -287,12 +299,29 @@ class _PolarModel:
         self.est = None
 
     def miss(self, frame):
-        app = self.mgr.appearance
-        if app is not None:
-            self.pf.update(combine(frame, self.pf.windows(), None, app, self.mgr.cfg.kappa))
-        else:
-            self.pf.update(None)
+        # no associated detection: the appearance alone updates the cloud, but only where it sees a person
+        # (best particle's posterior >= appearance_min); elsewhere it would pull the cloud onto clutter, so the
+        # cloud coasts on the motion model instead
+        p = self._posterior(frame)
+        ok = p is not None and float(p.max()) >= self.mgr.cfg.appearance_min
+        self.pf.update(self.appearance_term(frame) if ok else None)
         self.est = None
+
+    def _posterior(self, frame):
+        if self.app is None or self.app[0] != frame or self.app[1] is None:
+            return None
+        p = self.app[1]
+        if len(p) != self.pf.n:
+            raise RuntimeError(f"appearance gave {len(p)} values for {self.pf.n} particles")
+        return p
+
+    def appearance_term(self, frame):
+        """The appearance factor ``clip(P, 1e-6, 1)^κ`` of the posterior P at this frame's particles (from
+        :meth:`PolarTracker.observe`), or None without an appearance observation."""
+        p = self._posterior(frame)
+        if p is None:
+            return None
+        return np.clip(p, 1e-6, 1.0) ** self.mgr.cfg.kappa
 
 
 class PolarTracker(_Manager):
@@ -314,6 +343,24 @@ class PolarTracker(_Manager):
 
     def new_model(self, box, prob, frame):
         return _PolarModel(self, box, prob, frame)
+
+    def observe(self, frame: int) -> None:
+        """Score every particle window of every track with the appearance term, in one call when it has ``batch``
+        (one integral histogram per frame, one describe call)."""
+        app = self.appearance
+        if app is None or not self.tracks:
+            return
+        wins = [t.model.pf.windows() for t in self.tracks]
+        if hasattr(app, "batch"):
+            vals = app.batch(frame, wins)
+            vals = [None] * len(wins) if vals is None else vals
+        else:
+            vals = []
+            for w in wins:
+                v = app(frame, w)
+                vals.append(None if v is None else np.asarray(v, dtype=float).reshape(-1))
+        for t, v in zip(self.tracks, vals):
+            t.model.app = (frame, v)
 
     def estimate_box(self, t: Track) -> tuple:
         e = t.model.estimate()
