@@ -90,6 +90,8 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
   shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
   cascade: true  # early rejection on a few block rows when the model carries a cascade
+  floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last
+  contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
 
 track:
   tracker: polar-pf  # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)

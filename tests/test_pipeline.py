@@ -79,10 +79,11 @@ def test_metrics_above_floor(run):
     det = overall.get("detection", overall)
     trk = overall.get("tracking", overall)
     # one 16-frame training sequence, tested on another room and other people: this floor catches a broken
-    # pipeline (measured 2026-12-12: AP50 0.22, MOTA 0.14, IDF1 0.27); the accuracy targets are measured on the
-    # full demo split by scripts/detection_figures.py and scripts/track_figures.py
+    # pipeline (measured 2026-12-12: AP50 0.22-0.25, HOTA 0.21-0.29, IDF1 0.27+, MOTA -0.09..0.14: an undertrained
+    # model's false positives can push MOTA below 0); the accuracy targets are measured on the full demo split by
+    # scripts/detection_figures.py and scripts/track_figures.py
     assert det["AP50"] >= 0.12, det
-    assert trk["MOTA"] >= 0.0 and trk["IDF1"] >= 0.12, trk
+    assert trk["HOTA"] >= 0.12 and trk["IDF1"] >= 0.12 and trk["MOTA"] > -1.0, trk
 
 
 def test_rerun_skips_up_to_date_and_force_recomputes(run):

@@ -29,6 +29,8 @@ class DetectConfig:
     width_search: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)  # after NMS each detection's width is re-scored at these factors
     shift_search: tuple[float, ...] = (-0.1, 0.0, 0.1)  # ... jointly with centre shifts of these fractions of its width
     cascade: bool = True  # early rejection on a few block rows when the model carries a cascade
+    floor_prob: float = 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last
+    contain_frac: float = 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -41,6 +43,10 @@ class DetectConfig:
             raise ConfigError(f"config key 'detect.angular_factors': {list(self.angular_factors)} must be > 0")
         if not self.width_search or any(f <= 0 for f in self.width_search):
             raise ConfigError(f"config key 'detect.width_search': {list(self.width_search)} must be > 0")
+        if not 0.0 < self.floor_prob < 1.0:
+            raise ConfigError(f"config key 'detect.floor_prob': {self.floor_prob} not in (0, 1)")
+        if self.contain_frac <= 0:
+            raise ConfigError(f"config key 'detect.contain_frac': {self.contain_frac} must be > 0")
         if not 0.0 <= self.refine_iou < 1.0:
             raise ConfigError(f"config key 'detect.refine_iou': {self.refine_iou} not in [0, 1)")
         if self.frame_step < 1:

@@ -128,7 +128,19 @@ def build(det: Detector, cam, dcfg, pending: dict | None = None, *, scan: dict |
                        radial_stride=dcfg.radial_stride, angular_stride=dcfg.angular_stride,
                        threshold=dcfg.threshold, nms_iou=dcfg.nms_iou, aspects=sc["angular_factors"],
                        refine_iou=sc["refine_iou"], cascade=bool(sc["cascade"]),
-                       width_search=tuple(sc["width_search"]), shift_search=tuple(sc["shift_search"]))
+                       width_search=tuple(sc["width_search"]), shift_search=tuple(sc["shift_search"]),
+                       **_suppression_settings(dcfg, scan))
+
+
+def _suppression_settings(dcfg, scan: dict | None) -> dict:
+    """``floor_prob`` / ``contain_frac`` of the RAM detector from ``scan`` or the detect config when either
+    carries them (requested as detect config fields); otherwise the detector's own defaults."""
+    out = {}
+    for k in ("floor_prob", "contain_frac"):
+        v = (scan or {}).get(k, getattr(dcfg, k, None))
+        if v is not None:
+            out[k] = float(v)
+    return out
 
 
 def posterior(det: Detector, extractor, S, boxes):

@@ -8,12 +8,14 @@ import time
 
 import numpy as np
 
+from ..errors import ConfigError
 from ..kernels import ram as K
 
 
 # Scan settings that belong in config/detect.py (requested from the lead); until they are there, the detect stage
 # passes these values explicitly (``build(..., scan=...)``) and this is their only home.
-SCAN_FIELDS = ("angular_factors", "refine_iou", "width_search", "shift_search", "cascade")
+SCAN_FIELDS = ("angular_factors", "refine_iou", "width_search", "shift_search", "cascade", "floor_prob",
+               "contain_frac")
 
 
 def scan_settings(dcfg) -> dict:
@@ -124,6 +126,42 @@ def refine(boxes, weights, keep, iou_min: float) -> np.ndarray:
     return out
 
 
+def suppress_duplicates(boxes, scores, iou_max: float, contain_frac: float) -> np.ndarray:
+    """Indices kept (descending score) by greedy polar suppression of near-duplicates: a box is suppressed by a
+    stronger kept box when their sector IoU exceeds ``iou_max`` (the NMS rule) or when its centre (mid-angle,
+    mid-radius) lies inside the stronger box's sector and more than ``contain_frac`` of its own area lies in it
+    (the containment rule, for a box beside or inside a person's box whose angular width differs so much that the
+    IoU stays low). ``contain_frac`` ≥ 1 turns the containment rule off. A box is suppressed only by stronger
+    ones, so dropping the boxes below any score before or after gives the same survivors above it."""
+    from ..evaluate.matching import polar_area, polar_intersection
+
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    scores = np.asarray(scores, float).reshape(-1)
+    n = len(boxes)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    inter = polar_intersection(boxes, boxes)  # (i, j): area of i ∩ j
+    area = polar_area(boxes)
+    union = area[:, None] + area[None, :] - inter
+    iou = np.where(union > 0, inter / np.maximum(union, 1e-300), 0.0)
+    # centre of j inside the sector of i (angles wrap at 2π)
+    d = np.abs(np.mod(boxes[None, :, 0] - boxes[:, None, 0] + math.pi, 2 * math.pi) - math.pi)
+    rc = 0.5 * (boxes[:, 2] + boxes[:, 3])
+    inside = ((d <= 0.5 * np.minimum(boxes[:, None, 1], 2 * math.pi))
+              & (rc[None, :] >= boxes[:, None, 2]) & (rc[None, :] <= boxes[:, None, 3]))
+    frac = np.where(area[None, :] > 0, inter / np.maximum(area[None, :], 1e-300), 0.0)  # share of j inside i
+    sup = (iou > iou_max) | (inside & (frac > contain_frac))  # (i, j): i suppresses j when i is stronger
+    order = np.argsort(-scores, kind="stable")
+    dead = np.zeros(n, bool)
+    keep = []
+    for i in order:
+        if dead[i]:
+            continue
+        keep.append(i)
+        dead |= sup[i]
+    return np.asarray(keep, np.int64)
+
+
 class RamDetector:
     """A trained linear model scanning one camera's frames with a RAM descriptor.
 
@@ -131,13 +169,16 @@ class RamDetector:
     each row's cells are summed once, each normalised block is formed once and dotted with the weight blocks of
     every window position it takes — numerically the same as describing each window alone (float32 rounding).
     ram-haar normalises over the whole window, so its windows are described one by one and scored in chunks.
-    Detections: threshold on the Platt posterior, greedy polar NMS that wraps at 2π, then each kept box is the
-    score-weighted mean of the candidates overlapping it (``refine_iou``; 0 or less turns it off)."""
+    Detections: greedy polar NMS (wraps at 2π) of the candidates above a fixed internal floor ``floor_prob`` (or
+    the threshold, when that is lower), each kept box the score-weighted mean of the candidates overlapping it
+    (``refine_iou``; 0 or less turns it off), the local width / shift search, a second suppression of the
+    searched boxes by IoU and containment (:func:`suppress_duplicates`), and the posterior threshold last: the
+    detections at posterior ≥ p do not depend on the threshold the scan ran with (for p ≥ ``floor_prob``)."""
 
     def __init__(self, extractor, model, *, scale_steps: int, scale_step: float, radial_stride: float,
                  angular_stride: float, threshold: float, nms_iou: float, chunk: int = 2048,
                  aspects=(1.0,), refine_iou: float = 0.0, cascade: bool = True, width_search=(),
-                 shift_search=()):
+                 shift_search=(), floor_prob: float = 0.01, contain_frac: float = 0.7):
         self.ex = extractor
         self.model = model
         sp = extractor.spec
@@ -155,6 +196,14 @@ class RamDetector:
         self._w = np.ascontiguousarray(model.w, np.float32)
         self._b = np.float32(model.b)
         self.f_min = logit_threshold(self.threshold, model.A, model.B)
+        # NMS and the local search run on the candidates above this floor, whatever the threshold (issue 5)
+        if not 0.0 < float(floor_prob) < 1.0:
+            raise ConfigError(f"detect floor_prob: {floor_prob} not in (0, 1); give e.g. 0.01")
+        if not float(contain_frac) > 0.0:
+            raise ConfigError(f"detect contain_frac: {contain_frac} must be > 0 (>= 1 turns containment off)")
+        self.floor_prob = float(floor_prob)
+        self.f_floor = min(logit_threshold(self.floor_prob, model.A, model.B), self.f_min)
+        self.contain_frac = float(contain_frac)
         if extractor.fast_scan:
             nbr = (sp.cells_radial - sp.block) // sp.block_stride + 1
             nba = (sp.cells_angular - sp.block) // sp.block_stride + 1
@@ -233,11 +282,13 @@ class RamDetector:
         return out, np.where(better, fb, scores)
 
     def detect(self, gray, timings: dict | None = None):
-        """``(boxes (K, 4), scores (K,), probs (K,))`` after threshold, polar NMS and box refinement (score-weighted
-        mean of overlapping candidates when ``refine_iou`` > 0, then the local width / shift search)."""
+        """``(boxes (K, 4), scores (K,), probs (K,))``, descending score: polar NMS of the candidates above the
+        internal floor, box refinement (score-weighted mean of overlapping candidates when ``refine_iou`` > 0),
+        the local width / shift search, duplicate suppression (IoU > ``nms_iou`` or containment) and the posterior
+        threshold last, so the set at posterior ≥ p is the same whatever threshold ≤ p the scan ran with."""
         f = self.scores(gray, timings)
         t0 = time.perf_counter()
-        sel = np.nonzero(f >= self.f_min)[0]
+        sel = np.nonzero(f >= self.f_floor)[0]
         k = nms(self.boxes[sel], f[sel], self.nms_iou)
         fk = f[sel[k]].astype(float)
         if self.refine_iou > 0 and len(k):
@@ -246,6 +297,11 @@ class RamDetector:
             boxes = self.boxes[sel[k]]
         if (self.width_search or self.shift_search) and len(boxes):
             boxes, fk = self.local_search(self.ex._S, boxes, fk)
+        # the threshold first (suppression is by stronger boxes only, so this does not change the survivors)
+        above = fk >= self.f_min
+        boxes, fk = boxes[above], fk[above]
+        keep = suppress_duplicates(boxes, fk, self.nms_iou, self.contain_frac)
+        boxes, fk = boxes[keep], fk[keep]
         if timings is not None:
             timings["nms"] = timings.get("nms", 0.0) + time.perf_counter() - t0
         return boxes, fk, self.model.prob(fk)
