@@ -140,9 +140,19 @@ def prepare(gt, tr, kind: str, centre=None, centre_distance: float = 50.0, min_v
 CLEAR_COUNTS = ("CLR_TP", "CLR_FN", "CLR_FP", "IDSW", "MT", "PT", "ML", "Frag", "CLR_Frames", "MOTP_sum")
 
 
-def clear_counts(d: TrackingData, threshold: float = CLEAR_THRESHOLD) -> dict[str, float]:
+def clear_match(gi, ti, s, prev_tr, threshold: float):
+    """One frame of TrackEval's CLEAR matching: Hungarian on similarity, with a bonus that keeps the previous
+    frame's pairs, pairs below ``threshold`` forbidden. Returns the matched ``(rows, cols)`` into ``gi`` / ``ti``."""
     from scipy.optimize import linear_sum_assignment
 
+    score = 1000.0 * (ti[None, :] == prev_tr[gi][:, None]) + s
+    score[s < threshold - _EPS] = 0.0
+    r, c = linear_sum_assignment(-score)
+    ok = score[r, c] > _EPS
+    return r[ok], c[ok]
+
+
+def clear_counts(d: TrackingData, threshold: float = CLEAR_THRESHOLD) -> dict[str, float]:
     res = {k: 0.0 for k in CLEAR_COUNTS}
     res["CLR_Frames"] = d.num_frames
     if d.num_tr_dets == 0:
@@ -169,11 +179,7 @@ def clear_counts(d: TrackingData, threshold: float = CLEAR_THRESHOLD) -> dict[st
             fn += len(gi)
             gt_count[gi] += 1
             continue
-        score = 1000.0 * (ti[None, :] == prev_tr[gi][:, None]) + s
-        score[s < threshold - _EPS] = 0.0
-        r, c = linear_sum_assignment(-score)
-        ok = score[r, c] > _EPS
-        r, c = r[ok], c[ok]
+        r, c = clear_match(gi, ti, s, prev_tr, threshold)
         mg, mt = gi[r], ti[c]
         prev_m = last_tr[mg]
         idsw += int(np.sum(~np.isnan(prev_m) & (mt != prev_m)))

@@ -16,7 +16,6 @@ import numpy as np
 
 from ..geometry import TWO_PI
 
-_EPS = np.finfo(float).eps
 
 
 def _seam_distance(theta) -> np.ndarray:
@@ -32,9 +31,7 @@ def seam_switches(gt, tr, centre, kind: str = "polar", max_angle_deg: float = 10
 
     Returns ``{"IDSW": all switches (equal to clear_counts' IDSW), "IDSW_seam": those at the seam, "events":
     [{"frame", "gt_id", "theta", "from_track", "to_track", "seam"}]}`` (ids as given in the inputs)."""
-    from scipy.optimize import linear_sum_assignment
-
-    from ..evaluate.tracking import prepare
+    from ..evaluate.tracking import clear_match, prepare
 
     if max_angle_deg < 0:
         raise ValueError(f"max_angle_deg = {max_angle_deg}; use an angle >= 0")
@@ -67,11 +64,7 @@ def seam_switches(gt, tr, centre, kind: str = "polar", max_angle_deg: float = 10
             last_theta[gi] = th
         if len(gi) == 0 or len(ti) == 0:
             continue
-        score = 1000.0 * (ti[None, :] == prev_tr[gi][:, None]) + s
-        score[s < threshold - _EPS] = 0.0
-        r, c = linear_sum_assignment(-score)
-        ok = score[r, c] > _EPS
-        r, c = r[ok], c[ok]
+        r, c = clear_match(gi, ti, s, prev_tr, threshold)
         mg, mt = gi[r], ti[c]
         prev_m = last_tr[mg]
         sw = ~np.isnan(prev_m) & (mt != prev_m)
