@@ -41,6 +41,20 @@ def gradients(img):
     return gx, gy
 
 
+@nb.njit(cache=True, nogil=True, inline="always")
+def _vote(H, q, pos, mag, k):
+    """Split ``mag`` linearly between the two orientation bins around ``pos`` (in bin units, wrapping at k)."""
+    b0 = int(math.floor(pos))
+    f = pos - b0
+    b1 = b0 + 1
+    if b0 < 0:
+        b0 += k
+    if b1 >= k:
+        b1 -= k
+    H[q, b0] += mag * (1.0 - f)
+    H[q, b1] += mag * f
+
+
 @nb.njit(cache=True, nogil=True)
 def bin_orientations(gx, gy, pix, pbin, cosp, sinp, fr, ft, nbins, k):
     H = np.zeros((nbins, k), np.float64)
@@ -79,17 +93,7 @@ def bin_orientations_into(H, gx, gy, pix, pbin, cosp, sinp, fr, ft):
             beta += _PI
         if beta >= _PI:
             beta -= _PI
-        pos = beta / step - 0.5
-        b0 = int(math.floor(pos))
-        f = pos - b0
-        b1 = b0 + 1
-        if b0 < 0:
-            b0 += k
-        if b1 >= k:
-            b1 -= k
-        q = pbin[n]
-        H[q, b0] += mag * (1.0 - f)
-        H[q, b1] += mag * f
+        _vote(H, pbin[n], beta / step - 0.5, mag, k)
     return H
 
 
@@ -531,17 +535,7 @@ def bin_image_orientations_into(H, img, pix, pbin, cosp, sinp, fr, ft):
         gt = (gyv * c - gxv * s) * ft[n]
         mag = math.sqrt(gr * gr + gt * gt)
         beta = unsigned_angle(gt, gr)
-        pos = beta * inv - 0.5
-        b0 = int(math.floor(pos))
-        f = pos - b0
-        b1 = b0 + 1
-        if b0 < 0:
-            b0 += k
-        if b1 >= k:
-            b1 -= k
-        q = pbin[n]
-        H[q, b0] += mag * (1.0 - f)
-        H[q, b1] += mag * f
+        _vote(H, pbin[n], beta * inv - 0.5, mag, k)
     return H
 
 
