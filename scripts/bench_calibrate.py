@@ -26,9 +26,8 @@ def main(argv=None):
     from omnitrack.camera import MeiCamera
     from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, calibrate_corners, synthetic
     from omnitrack.config.calibrate import CalibrateConfig
-    from omnitrack.stages.calibrate import HELDOUT_FOLDS
-
     cfg = CalibrateConfig()
+    HELDOUT_FOLDS = cfg.heldout_folds
 
     true = MeiCamera(xi=1.1, fx=280.0, fy=279.0, k1=0.05, k2=0.01, image_size=(1024, 768), centre=(515.3, 384.7),
                      annulus=(60, 370))

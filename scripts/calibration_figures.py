@@ -53,7 +53,9 @@ def fits_for(cs, heldout=False, folds=None):
 
 def reference_table(D: Path, lines: list[str]):
     from omnitrack.camera.calibrate import corners as C
-    from omnitrack.stages.calibrate import HELDOUT_FOLDS
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    HELDOUT_FOLDS = CalibrateConfig().heldout_folds
 
     d = json.loads((D / "ocamcalib/reference/CalibData_ALL2.json").read_text())
     lines += ["## OCamCalib sub-pixel corners (CalibData_ALL2.json) — Euclidean RMS px", "",
