@@ -72,7 +72,8 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
   cv_folds: 3  # folds of the C cross-validation (stratified)
   hard_negative_rounds: 2  # rounds of mining false positives on person-free regions of training frames
   hard_negatives_per_round: 4000  # cap on mined windows added per round
-  platt_holdout: 0.2  # fraction of samples held out to fit the Platt sigmoid
+  platt_holdout: 0.2  # fraction of samples held out to fit the first (window-sample) Platt sigmoid
+  calibration_frames: 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
   seed: 0  # seed of every random draw of this stage
 
 detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.

@@ -18,7 +18,8 @@ class SvmConfig:
     cv_folds: int = 3  # folds of the C cross-validation (stratified)
     hard_negative_rounds: int = 2  # rounds of mining false positives on person-free regions of training frames
     hard_negatives_per_round: int = 4000  # cap on mined windows added per round
-    platt_holdout: float = 0.2  # fraction of samples held out to fit the Platt sigmoid
+    platt_holdout: float = 0.2  # fraction of samples held out to fit the first (window-sample) Platt sigmoid
+    calibration_frames: int = 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
     seed: int = 0  # seed of every random draw of this stage
 
     def __post_init__(self):
@@ -26,6 +27,8 @@ class SvmConfig:
             raise ConfigError(f"config key 'train_svm.c_grid': {list(self.c_grid)} must be positive numbers")
         if self.cv_folds < 2:
             raise ConfigError(f"config key 'train_svm.cv_folds': {self.cv_folds} must be >= 2")
+        if self.calibration_frames < 0:
+            raise ConfigError(f"config key 'train_svm.calibration_frames': {self.calibration_frames} must be >= 0")
         if not 0.0 < self.platt_holdout < 0.9:
             raise ConfigError(f"config key 'train_svm.platt_holdout': {self.platt_holdout} not in (0, 0.9)")
 

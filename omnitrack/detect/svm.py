@@ -193,3 +193,66 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
               "holdout": {"n_pos": int((yho > 0).sum()), "n_neg": int((yho < 0).sum())},
               "platt": {"A": A, "B": B}, "holdout_mask": hold}
     return LinearModel(w, b, A, B), report
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Frame-level posterior (issue 5): the window-sample fit sees the sample prior of the feature set, not the window
+# prior of a whole-frame scan, and over-states the posterior of the scan's false positives.
+# ----------------------------------------------------------------------------------------------------------------
+MATCHED, FALSE, IGNORED = 1, 0, -1
+
+
+def label_detections(boxes, scores, people, visibility=None, *, iou_min: float = 0.5,
+                     min_visibility: float = 0.5) -> np.ndarray:
+    """Labels (K,) int8 of one frame's post-NMS detections against its annotated people: greedy one-to-one
+    matching in descending score, each detection taking the free person of highest sector IoU ≥ ``iou_min``
+    (:func:`omnitrack.evaluate.matching.polar_iou`). ``MATCHED`` (1) for a match with a person of visibility ≥
+    ``min_visibility``, ``IGNORED`` (−1) for one that matches only a less visible person (neither right nor wrong),
+    ``FALSE`` (0) otherwise."""
+    from ..evaluate.matching import polar_iou
+
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    scores = np.asarray(scores, float).reshape(-1)
+    people = np.asarray(people, float).reshape(-1, 4)
+    if len(scores) != len(boxes):
+        raise InputDataError(f"label_detections: {len(boxes)} boxes but {len(scores)} scores; give one score a box")
+    vis = np.ones(len(people)) if visibility is None else np.asarray(visibility, float).reshape(-1)
+    out = np.full(len(boxes), FALSE, np.int8)
+    if len(boxes) == 0 or len(people) == 0:
+        return out
+    iou = polar_iou(boxes, people)
+    free = np.ones(len(people), bool)
+    for i in np.argsort(-scores, kind="stable"):
+        cand = np.where(free & (iou[i] >= iou_min), iou[i], -1.0)
+        j = int(np.argmax(cand))
+        if cand[j] < 0:
+            continue
+        free[j] = False
+        out[i] = MATCHED if vis[j] >= min_visibility else IGNORED
+    return out
+
+
+def operating_point(f, labels, A: float, B: float, n_people: int, p: float = 0.5) -> dict:
+    """Frame-level precision / recall of detections (decision values ``f``, :func:`label_detections` labels;
+    ignored ones left out) at posterior ≥ ``p`` under the sigmoid (A, B); ``n_people`` = the visible people."""
+    f = np.asarray(f, float)
+    lab = np.asarray(labels)
+    keep = (lab != IGNORED) & (platt_prob(f, A, B) >= p)
+    tp = int(np.sum(lab[keep] == MATCHED))
+    n = int(keep.sum())
+    return {"p": float(p), "detections": n, "true": tp, "precision": tp / n if n else float("nan"),
+            "recall": tp / n_people if n_people else float("nan")}
+
+
+def fit_platt_frames(f, labels) -> tuple[float, float]:
+    """Platt sigmoid on whole-frame detections: decision values ``f`` and :func:`label_detections` labels
+    (ignored ones left out). Raises InputDataError when the frames gave no true or no false detection."""
+    f = np.asarray(f, float)
+    lab = np.asarray(labels)
+    keep = lab != IGNORED
+    try:
+        return fit_platt(f[keep], lab[keep] == MATCHED)
+    except InputDataError:
+        raise InputDataError(f"frame-level Platt fit needs true and false detections, got "
+                             f"{int(np.sum(lab == MATCHED))} and {int(np.sum(lab == FALSE))}; scan more "
+                             f"calibration frames") from None

@@ -15,6 +15,111 @@ log = logging.getLogger("omnitrack.train_svm")
 
 STAGE = "train_svm"
 
+CALIBRATION_IOU = 0.5  # sector IoU of a true detection (the evaluation's AP50 criterion)
+
+
+def calibration_frames(seqs: list[dict], frame_step: int, n: int) -> tuple[list[list[int]], bool]:
+    """Frames of the training sequences for the frame-level Platt fit: ``n`` in all, spread evenly over the
+    sequences and over each one's annotated frames that extract-features and the mining did not use (they read
+    every ``frame_step``-th frame from 0). Returns ``(frames per sequence, held_out)``; when no frame is left out
+    (``frame_step`` 1) the used frames stand in and ``held_out`` is False."""
+    from ..io.annotations import Annotations
+
+    pools = []
+    for s in seqs:
+        idx = sorted(Annotations.load(s["annotations"]).by_frame())
+        pools.append([i for i in idx if i % frame_step])
+    held_out = any(pools)
+    if not held_out:
+        pools = [sorted(Annotations.load(s["annotations"]).by_frame()) for s in seqs]
+    quota = [0] * len(seqs)
+    left = n
+    while left > 0 and any(q < len(pl) for q, pl in zip(quota, pools)):
+        for k, pl in enumerate(pools):
+            if left > 0 and quota[k] < len(pl):
+                quota[k] += 1
+                left -= 1
+    out = []
+    for q, pl in zip(quota, pools):
+        pick = np.unique(np.round(np.linspace(0, len(pl) - 1, q)).astype(int)) if q else np.zeros(0, int)
+        out.append([pl[i] for i in pick])
+    return out, held_out
+
+
+def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
+                iou_min: float = CALIBRATION_IOU) -> dict:
+    """Refit ``model``'s Platt sigmoid (in place) on whole frames: scan ``n_frames`` held-out training frames
+    (:func:`calibration_frames`) with detect's scanner (config section ``dcfg``, threshold at its ``floor_prob`` so
+    every post-NMS detection counts), label the detections against the annotations (sector IoU ≥ ``iou_min``,
+    people below ``min_visibility`` ignored) and fit (decision value, matched). Returns the record for spec.json:
+    both fits and the frame-level operating point at p ≥ 0.5 under each."""
+    import dataclasses
+    import time
+
+    from .. import camera as camera_mod
+    from ..detect.model import Detector, build
+    from ..detect.svm import IGNORED, MATCHED, fit_platt_frames, label_detections, operating_point
+    from ..features.sampling import gray_of
+    from ..io.annotations import Annotations
+    from ..io.frames import open_source
+
+    t0 = time.perf_counter()
+    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
+    if missing:
+        raise InputDataError(f"the frame-level Platt fit needs the training frames, but {', '.join(missing)} are "
+                             f"gone from {doc['dataset']}; restore the dataset or set train_svm.calibration_frames: 0")
+    step = int(doc["params"].get("frame_step", 1))
+    picks, held_out = calibration_frames(seqs, step, n_frames)
+    floor = float(getattr(dcfg, "floor_prob", 0.01))
+    dcfg = dataclasses.replace(dcfg, threshold=floor)
+    det = Detector(Path("."), model, doc, "")
+    fs, labs, used = [], [], {}
+    n_people = 0
+    for s, frames in zip(seqs, picks):
+        if not frames:
+            continue
+        scanner = build(det, camera_mod.load(s["camera"]), dcfg)
+        by_frame = Annotations.load(s["annotations"]).by_frame()
+        want = set(frames)
+        for fr in open_source(s["source"]).frames(stop=max(frames) + 1):
+            if fr.index not in want:
+                continue
+            boxes, f, _ = scanner.detect(gray_of(fr.image))
+            fa = by_frame[fr.index]
+            people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
+            vis = np.array([q.visibility for q in fa.people], float)
+            fs.append(np.asarray(f, float))
+            labs.append(label_detections(boxes, f, people, vis, iou_min=iou_min, min_visibility=min_visibility))
+            n_people += int(np.sum(vis >= min_visibility))
+        used[s["name"]] = frames
+    f = np.concatenate(fs) if fs else np.zeros(0)
+    lab = np.concatenate(labs) if labs else np.zeros(0, np.int8)
+    window = {"A": float(model.A), "B": float(model.B)}
+    rec = {"source": "whole-frame post-NMS detections of " + ("held-out" if held_out else "feature (in-sample)")
+                     + " training frames", "held_out": held_out, "frames": used,
+           "n_frames": int(sum(len(v) for v in used.values())), "scan_floor_prob": floor, "iou_min": iou_min,
+           "min_visibility": min_visibility, "n_detections": int(len(f)), "n_true": int(np.sum(lab == MATCHED)),
+           "n_ignored": int(np.sum(lab == IGNORED)), "n_people": n_people, "platt_window": window,
+           "at_0.5_window": operating_point(f, lab, window["A"], window["B"], n_people)}
+    try:
+        A, B = fit_platt_frames(f, lab)
+    except InputDataError as exc:
+        log.warning("keeping the window-sample Platt fit: %s", exc)
+        rec.update(platt_frames=None, applied=False, reason=str(exc), seconds=time.perf_counter() - t0)
+        return rec
+    if not A < 0:
+        log.warning("keeping the window-sample Platt fit: the frame fit has A = %g >= 0", A)
+        rec.update(platt_frames={"A": A, "B": B}, applied=False, reason=f"frame fit A = {A} >= 0",
+                   seconds=time.perf_counter() - t0)
+        return rec
+    model.A, model.B = A, B
+    rec.update(platt_frames={"A": A, "B": B}, applied=True)
+    rec["at_0.5_frames"] = operating_point(f, lab, A, B, n_people)
+    rec["seconds"] = time.perf_counter() - t0
+    log.info("frame-level Platt on %d detections of %d frames: precision at p>=0.5 %.3f -> %.3f",
+             len(f), rec["n_frames"], rec["at_0.5_window"]["precision"], rec["at_0.5_frames"]["precision"])
+    return rec
+
 
 def miner(spec_doc: dict):
     """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions)."""
@@ -53,7 +158,11 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
     name = sc.name or fname
     mdir = ws.model_dir(name)
     out, mspec = mdir / "svm.npz", mdir / "spec.json"
-    key = Manifest.make_key({"features": digest_file(fpath), "spec": digest_file(spath)}, asdict(sc), {"svm": 1})
+    n_cal = int(sc.calibration_frames)
+    # the frame-level Platt fit scans with detect's settings (its threshold, model and frame step aside)
+    scan_cfg = {k: v for k, v in asdict(cfg.detect).items() if k not in ("threshold", "model", "frame_step")}
+    key = Manifest.make_key({"features": digest_file(fpath), "spec": digest_file(spath)}, asdict(sc),
+                            {"svm": 2, "calibration_frames": n_cal, "detect": scan_cfg if n_cal > 0 else None})
     man = ws.manifest()
     if not force and man.is_current(STAGE, name, key, [out, mspec]):
         log.info("model %s up to date", name)
@@ -84,13 +193,21 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
         cascade = calibrate_cascade(model.w, model.b, DescriptorSpec.from_dict(fs), X[ho & (yy > 0)],
                                     X_neg=X[yy < 0])
         model.meta["cascade"] = cascade
-    model.save(out)
     doc = {**header("omnitrack-model-spec"), "name": name, "method": spec_doc["descriptor"]["descriptor"],
            "feature_spec": spec_doc["descriptor"], "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1]),
            "features": fname, "params": spec_doc["params"], "dataset": spec_doc["dataset"],
            "C": report["C"], "cv_ap": report["cv_ap"], "holdout_ap": report["holdout_ap"],
-           "rounds": report["rounds"], "platt": report["platt"], "holdout": report["holdout"], "cascade": cascade,
+           "rounds": report["rounds"], "platt": report["platt"], "platt_samples": report["platt"],
+           "holdout": report["holdout"], "cascade": cascade,
            "train_svm": asdict(sc), "versions": {"omnitrack": __version__, "sklearn": _sk_version()}}
+    if n_cal > 0:
+        mv = float(spec_doc["params"].get("min_visibility", 0.5))
+        cal = frame_platt(model, doc, cfg.detect, spec_doc["sequences"], n_cal, mv)
+        doc["platt_calibration"] = cal
+        doc["platt"] = {"A": float(model.A), "B": float(model.B)}
+        model.meta["platt_source"] = "train-svm: whole-frame detections" if cal["applied"] else \
+            "train-svm: window samples"
+    model.save(out)
     write_json(mspec, doc)
     man.record(STAGE, name, key, status="done", C=report["C"], cv_ap=report["cv_ap"])
     log.info("model %s: C=%g, CV AP %.4f, held-out AP %.4f", name, report["C"], report["cv_ap"],
