@@ -5,11 +5,10 @@ up-to-date work, and the --fail-under gate exits 3."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 
 import pytest
+
+from ._cli import omni
 
 CFG = """\
 synth:
@@ -28,17 +27,6 @@ train_svm:
   hard_negative_rounds: 2
   hard_negatives_per_round: 3000
 """
-
-
-def omni(ws, *args, check=True):
-    env = dict(os.environ)
-    env.setdefault("NUMBA_CACHE_DIR", "/tmp/nbcache")
-    env["MPLBACKEND"] = "Agg"
-    p = subprocess.run([sys.executable, "-m", "omnitrack", "-w", str(ws), *map(str, args)], capture_output=True,
-                       text=True, env=env, timeout=600)
-    if check and p.returncode != 0:
-        raise AssertionError(f"omnitrack {' '.join(map(str, args))} exited {p.returncode}:\n{p.stderr[-3000:]}")
-    return p
 
 
 @pytest.fixture(scope="module")

@@ -274,22 +274,22 @@ def _invert_monotone(fun, y: np.ndarray, lo: float, hi: float, iters: int = 64) 
     return 0.5 * (a + b)
 
 
-def as_points(points, what: str = "points") -> np.ndarray:
-    p = np.asarray(points, dtype=np.float64)
-    if p.ndim == 1 and p.shape[0] == 3:
+def _as_rows(values, n: int, what: str) -> np.ndarray:
+    """``values`` as a float64 (N, n) array; a single row of length n is accepted."""
+    p = np.asarray(values, dtype=np.float64)
+    if p.ndim == 1 and p.shape[0] == n:
         p = p[None, :]
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise ValueError(f"{what} must have shape (N, 3), got {p.shape}")
+    if p.ndim != 2 or p.shape[1] != n:
+        raise ValueError(f"{what} must have shape (N, {n}), got {p.shape}")
     return p
+
+
+def as_points(points, what: str = "points") -> np.ndarray:
+    return _as_rows(points, 3, what)
 
 
 def as_pixels(pixels, what: str = "pixels") -> np.ndarray:
-    p = np.asarray(pixels, dtype=np.float64)
-    if p.ndim == 1 and p.shape[0] == 2:
-        p = p[None, :]
-    if p.ndim != 2 or p.shape[1] != 2:
-        raise ValueError(f"{what} must have shape (N, 2), got {p.shape}")
-    return p
+    return _as_rows(pixels, 2, what)
 
 
 def angle_from_axis(points: np.ndarray) -> np.ndarray:

@@ -5,14 +5,13 @@ of another method: clear one-line message, exit 1, the other videos still done).
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from .._cli import omni
 
 CFG = """\
 synth:
@@ -32,16 +31,6 @@ train_svm:
 detect:
   threshold: 0.3
 """
-
-
-def omni(ws, *args, check=True):
-    env = dict(os.environ)
-    env.setdefault("NUMBA_CACHE_DIR", "/tmp/nbcache")
-    p = subprocess.run([sys.executable, "-m", "omnitrack", "-w", str(ws), *map(str, args)], capture_output=True,
-                       text=True, env=env)
-    if check and p.returncode != 0:
-        raise AssertionError(f"omnitrack {' '.join(map(str, args))} exited {p.returncode}:\n{p.stderr[-2000:]}")
-    return p
 
 
 @pytest.fixture(scope="module")
