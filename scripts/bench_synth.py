@@ -28,10 +28,14 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=30)
     ap.add_argument("--size", type=int, default=640)
     ap.add_argument("--people", type=int, default=6)
+    ap.add_argument("--cpu", action="store_true", help="time with process CPU time (robust to other load)")
+    ap.add_argument("--degrade", action="store_true", help="also apply a drawn appearance.Degrade in the finish")
     args = ap.parse_args(argv)
 
     import cv2
     import numpy as np
+
+    clock = time.process_time if args.cpu else time.perf_counter
 
     cv2.setNumThreads(1)
     from omnitrack.camera.presets import get_preset
@@ -43,34 +47,38 @@ def main(argv=None) -> int:
     for preset in ("hyperbolic", "fisheye"):
         cam = get_preset(preset, args.size, "ceiling", 2.9)
         cfg = SynthConfig()
-        t0 = time.perf_counter()
+        t0 = clock()
         table = RayTable.build(cam, tile=cfg.tile)
-        t_table = time.perf_counter() - t0
+        t_table = clock() - t0
         for modality in ("visible", "thermal"):
             spec = dict(name="bench", seed=7, modality=modality, switched=False, frames=args.frames + 1, fps=10.0,
                         people=args.people)
             w = sequence.build_world(spec, cam, cfg)
             thermal = modality == "thermal"
             room, rm = S.pack_room(w.scene.room, thermal)
-            shade = appearance.shade_params(w.look)
+            # (the fallback lets this script time an older checkout: PYTHONPATH=<old tree>)
+            shade = S.scene_shade(w.scene, w.look) if hasattr(S, "scene_shade") else appearance.shade_params(w.look)
             ntex = noise_texture(np.random.default_rng(1))
             rng = np.random.default_rng(0)
+            degrade = appearance.random_degrade(np.random.default_rng(3), modality, args.size) if args.degrade \
+                else appearance.NO_DEGRADE
             tk, tf = [], []
             for f, poses in enumerate(w.poses):
-                a = time.perf_counter()
+                a = clock()
                 prims, n, blobs, parts = S.frame_tables(w.scene, w.bodies, poses, thermal)
-                b = time.perf_counter()
+                b = clock()
                 out = render_tables(table, prims, n, room, rm, w.scene.lights, shade, blobs, ntex)
-                c = time.perf_counter()
-                appearance.finish(out.img, table.valid, w.look, cam, rng)
+                c = clock()
+                appearance.finish(out.img, table.valid, w.look, cam, rng, degrade)
                 sequence.people_boxes(cam, parts, cfg.min_in_annulus)
-                d = time.perf_counter()
+                d = clock()
                 if f:
                     tk.append(c - b)
                     tf.append(d - a)
             mk, mf = statistics.median(tk), statistics.median(tf)
             rows.append((preset, modality, len(prims), 1 / mk, 1 / min(tk), 1 / mf, 1 / min(tf), t_table))
-    md = [f"# synth renderer benchmark ({args.size}×{args.size}, {args.people} people, one core)", "",
+    md = [f"# synth renderer benchmark ({args.size}×{args.size}, {args.people} people, one core"
+          f"{', CPU time' if args.cpu else ''}{', with Degrade' if args.degrade else ''})", "",
           f"python {platform.python_version()} · {platform.machine()} · load average "
           f"{os.getloadavg()[0]:.2f} (other processes share the cores; figures are lower bounds)", "",
           "| camera | modality | primitives | kernel fps (median) | kernel fps (best) | full frame fps (median) "

@@ -12,8 +12,14 @@ Primitive table ``prims`` (N, NCOL) float64, one row per primitive (columns ``C_
   box: rows = local axes), colour 1, colour 2, texture type (TEX_*), texture params, bounding sphere.
 Room ``room`` (6,) = xmin, xmax, ymin, ymax, zmin(floor), zmax(ceiling); ``room_mat`` (3, 9): floor, walls, ceiling
 material rows = colour1 (3), colour2 (3), tex type, p1, p2.
-Shading: ``value = albedo · (ambient + k_view·|n·d| + Σ_lights I·max(0, n·l̂)/(1 + (dist/falloff)²))`` times contact
-shadow blobs on the floor; thermal rendering uses no lights (emission with a mild view-angle term).
+Shading: ``value = albedo · (ambient + k_view·|n·d| + sun·max(0, n·ŝ) + Σ_lights I·spot·max(0, n·l̂)/(1 + (dist/falloff)²))``
+times floor light/shadow blobs (on the floor and on floor-level prims that are not people); ``spot`` =
+max(0, 1 − e·(1 + l̂·a)/2)² (≈ (−l̂·a)^e near the axis) for a light with axis a and exponent e > 0 (a spotlight),
+else 1. Thermal rendering uses no lights
+(emission with a mild view-angle term). Lights (L, 8) = x, y, z, I, ax, ay, az, e ((L, 4) rows are omni lights);
+shade (8,) = ambient, k_view, falloff, blob strength, sun direction ŝ (3, towards the sun), sun intensity; blobs
+(B, 6) = x, y, radius, dx, dy, s: a soft capsule from (x, y) to (x + dx, y + dy) that darkens by s·blob strength
+(s > 0, shadows) or brightens by −s (s < 0, flat-topped sunlight patches). Shadows only change ``img``.
 """
 
 from __future__ import annotations
@@ -35,6 +41,12 @@ TEX_SPLIT = 3  # c1 below world z = p1, c2 above (hair on a head, shoes/trousers
 TEX_NOISE = 4  # value noise at scale p1 with amplitude p2, mixing c1 → c2
 TEX_BOARD = 5  # checkerboard in the box's local x/y: square p1, squares nx = C_X0, ny = C_X1; margin = c2
 TEX_PLAID = 6  # checks in world z and the horizontal coordinate along the part: period p1, c1/c2 mixed by p2
+# plane textures below are laid on the plane the surface normal picks (floor/ceiling: x, y; walls: horizontal, z)
+TEX_PLANKS = 7  # wood planks: width p1, length 6·p1 (staggered rows), dark seams (c2), per-plank tone and grain
+TEX_TEXT = 8  # text-like print: c1 paper, c2 ink; line height p1, ink density p2 (posters, screens, papers)
+TEX_CHECKS = 9  # checkerboard of cell p1, c2 mixed in by p2 (patterned mats, two-tone tiles, chequered floors)
+TEX_CARPET = 10  # carpet speckle: cells of p1 with random tone + coarse noise, amplitude p2
+TEX_PRINT = 11  # 3-D cell print (patterned clothing): cells of p1, c2 where the cell hash exceeds p2
 
 C_TYPE, C_OBJ, C_PID = 0, 1, 2
 C_P0 = 3
@@ -74,6 +86,19 @@ def _noise_tex(ntex, u, v):
     a = ntex[iv, iu] + (ntex[iv, ju] - ntex[iv, iu]) * tu
     b = ntex[jv, iu] + (ntex[jv, ju] - ntex[jv, iu]) * tu
     return a + (b - a) * tv
+
+
+@nb.njit(cache=True)
+def _plane_uv(nrm, x, y, z):
+    """Texture plane coordinates picked by the surface normal: floor/ceiling (x, y), walls (horizontal, z)."""
+    ax = math.fabs(nrm[0])
+    ay = math.fabs(nrm[1])
+    az = math.fabs(nrm[2])
+    if az >= ax and az >= ay:
+        return x, y
+    if ax >= ay:
+        return y, z
+    return x, z
 
 
 @nb.njit(cache=True)
@@ -127,6 +152,53 @@ def _texture(tex, p1, p2, c1r, c1g, c1b, c2r, c2g, c2b, x, y, z, lx, ly, nx, ny,
         a = z / p1 - math.floor(z / p1)
         b = (x + y) / p1 - math.floor((x + y) / p1)
         w = p2 * ((1.0 if a < 0.35 else 0.0) + (1.0 if b < 0.35 else 0.0)) * 0.5
+    elif tex == TEX_PLANKS:
+        u, v = _plane_uv(nrm, x, y, z)
+        row = math.floor(v / p1)
+        fv = v / p1 - row
+        irow = np.int64(row)
+        ln = 6.0 * p1
+        uu = u / ln + 0.37 * _hash3(irow, 3, 11)
+        col = math.floor(uu)
+        fu = uu - col
+        if fv < 0.04 or fu < 0.006:
+            w = 1.0
+        else:
+            k = _hash3(irow, np.int64(col), 5)
+            grain = _noise_tex(ntex, u * 40.0 / p1, v * 2.0 / p1 + 31.0 * k)
+            w = 0.45 * k + 0.3 * grain
+    elif tex == TEX_TEXT:
+        u, v = _plane_uv(nrm, x, y, z)
+        lh = p1
+        line = math.floor(v / lh)
+        fv = v / lh - line
+        il = np.int64(line)
+        if fv > 0.2 and fv < 0.85 and _hash3(il, 1, 3) < 0.85:
+            cw = 0.55 * lh
+            ci = math.floor(u / cw)
+            ic = np.int64(ci)
+            wi = np.int64(math.floor(u / (cw * 6.0) + _hash3(il, 2, 9)))
+            if _hash3(il, wi, 13) < p2 + 0.25 and _hash3(il, ic, 17) > 0.15:  # words and spaces
+                fu = u / cw - ci
+                sx = np.int64(fu * 3.0)
+                sy = np.int64((fv - 0.2) / 0.65 * 4.0)
+                if _hash3(ic * 4 + sy, il * 3 + sx, 19) < 0.5:  # glyph strokes
+                    w = 1.0
+    elif tex == TEX_CHECKS:
+        u, v = _plane_uv(nrm, x, y, z)
+        iu = np.int64(math.floor(u / p1))
+        iv = np.int64(math.floor(v / p1))
+        w = p2 if (iu + iv) % 2 == 0 else 0.0
+    elif tex == TEX_CARPET:
+        u, v = _plane_uv(nrm, x, y, z)
+        iu = np.int64(math.floor(u / p1))
+        iv = np.int64(math.floor(v / p1))
+        w = p2 * (0.55 * _hash3(iu, iv, 23) + 0.45 * _noise_tex(ntex, u * 0.8 / p1, v * 0.8 / p1))
+    elif tex == TEX_PRINT:
+        ix = np.int64(math.floor(x / p1))
+        iy = np.int64(math.floor(y / p1))
+        iz = np.int64(math.floor(z / p1))
+        w = 1.0 if _hash3(ix, iy, iz) > p2 else 0.0
     out[0] = c1r + (c2r - c1r) * w
     out[1] = c1g + (c2g - c1g) * w
     out[2] = c1b + (c2b - c1b) * w
@@ -419,7 +491,9 @@ def render(rays, valid, origin, tile, tdirs, thalf, prims, n_people, room, room_
     (inf where invalid), ``obj`` (H, W) int32 object index (−1 room / invalid), ``pid`` (H, W) int32 person index
     (−1 background), and ``unocc`` (n_people,) int64: per person, the number of valid pixels whose ray hits that
     person's body regardless of occlusion (within the room: the room's shell bounds the scene). ``shade`` = (ambient, k_view, light falloff, blob strength).
-    ``lights`` (L, 4) = x, y, z, intensity. ``blobs`` (B, 3) = x, y, radius of soft contact shadows on the floor.
+    ``lights`` (L, 8) = x, y, z, intensity, spot axis (3), spot exponent (0 = omni). ``blobs`` (B, 6) = x, y,
+    radius, dx, dy, strength of soft floor shadows (strength > 0) and sunlight patches (< 0); see the module doc.
+    ``shade`` (8,) adds the sun direction (3) and intensity.
     ``ntex`` (S, S) float64 tileable noise in [0, 1] for TEX_NOISE (S texels per 16·p1 metres).
     """
     h, w = valid.shape
@@ -437,8 +511,20 @@ def render(rays, valid, origin, tile, tdirs, thalf, prims, n_people, room, room_
     kview = shade[1]
     fall = shade[2]
     bstr = shade[3]
+    sunx = shade[4]
+    suny = shade[5]
+    sunz = shade[6]
+    sun_i = shade[7]
     nl = lights.shape[0]
     nb_ = blobs.shape[0]
+    # per-blob bounding boxes (cheap rejection before the capsule distance)
+    bbox = np.empty((nb_, 4))
+    for b in range(nb_):
+        rr = 2.0 * blobs[b, 2]
+        bbox[b, 0] = min(blobs[b, 0], blobs[b, 0] + blobs[b, 3]) - rr
+        bbox[b, 1] = max(blobs[b, 0], blobs[b, 0] + blobs[b, 3]) + rr
+        bbox[b, 2] = min(blobs[b, 1], blobs[b, 1] + blobs[b, 4]) - rr
+        bbox[b, 3] = max(blobs[b, 1], blobs[b, 1] + blobs[b, 4]) + rr
     for i in range(h):
         ti = i // tile
         for j in range(w):
@@ -515,11 +601,17 @@ def render(rays, valid, origin, tile, tdirs, thalf, prims, n_people, room, room_
                          px, py, pz, 0.0, 0.0, 0.0, 0.0, nrm, ntex, alb)
                 obj[i, j] = -1
                 pid[i, j] = -1
+            on_floor = (best < 0 and surf == ROOM_FLOOR) or (best >= 0 and pid[i, j] < 0 and pz < room[4] + 0.03
+                                                               and nrm[2] > 0.9)
             # --- shading
             ndv = -(nrm[0] * dx + nrm[1] * dy + nrm[2] * dz)
             if ndv < 0.0:
                 ndv = -ndv
             s = amb + kview * ndv
+            if sun_i > 0.0:
+                nds = nrm[0] * sunx + nrm[1] * suny + nrm[2] * sunz
+                if nds > 0.0:
+                    s += sun_i * nds
             for L in range(nl):
                 lx = lights[L, 0] - px
                 ly = lights[L, 1] - py
@@ -528,15 +620,35 @@ def render(rays, valid, origin, tile, tdirs, thalf, prims, n_people, room, room_
                 ndl = (nrm[0] * lx + nrm[1] * ly + nrm[2] * lz) / dl
                 if ndl > 0.0:
                     q = dl / fall
-                    s += lights[L, 3] * ndl / (1.0 + q * q)
-            if best < 0 and surf == ROOM_FLOOR and bstr > 0.0:
+                    sp = 1.0
+                    ex_ = lights[L, 7]
+                    if ex_ > 0.0:
+                        ca = -(lx * lights[L, 4] + ly * lights[L, 5] + lz * lights[L, 6]) / dl
+                        qq = 1.0 - 0.5 * ex_ * (1.0 - ca)  # ≈ ca^e near the axis, without a pow per pixel
+                        sp = qq * qq if qq > 0.0 else 0.0
+                    s += lights[L, 3] * sp * ndl / (1.0 + q * q)
+            if on_floor and bstr > 0.0:
                 for b in range(nb_):
+                    if px < bbox[b, 0] or px > bbox[b, 1] or py < bbox[b, 2] or py > bbox[b, 3]:
+                        continue
                     ex = px - blobs[b, 0]
                     ey = py - blobs[b, 1]
+                    sx = blobs[b, 3]
+                    sy = blobs[b, 4]
+                    ll = sx * sx + sy * sy
+                    if ll > 1e-12:
+                        tt = (ex * sx + ey * sy) / ll
+                        tt = 0.0 if tt < 0.0 else (1.0 if tt > 1.0 else tt)
+                        ex -= tt * sx
+                        ey -= tt * sy
                     rr = blobs[b, 2]
                     d2 = (ex * ex + ey * ey) / (rr * rr)
                     if d2 < 4.0:
-                        s *= 1.0 - bstr * math.exp(-d2)
+                        st = blobs[b, 5]
+                        if st >= 0.0:
+                            s *= 1.0 - bstr * st * math.exp(-d2)
+                        else:
+                            s *= 1.0 - st * math.exp(-d2 * d2 * d2)
             img[i, j, 0] = alb[0] * s
             img[i, j, 1] = alb[1] * s
             img[i, j, 2] = alb[2] * s

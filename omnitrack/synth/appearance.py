@@ -10,7 +10,11 @@ as real catadioptric rigs show them (a fisheye has no blind disc, only the dark 
 Optional real-camera degradations (:class:`Degrade`, drawn per sequence from its own generator when the preset asks
 for them, so the other draws of a sequence do not change): a lighting gradient across the image, low resolution
 (render → downscale → upscale, the thermal cores of 160–384 px), thermal halo (the dark/bright ring an AGC /
-sharpening stage leaves around warm bodies: an unsharp mask with a wide kernel), and JPEG compression blocks.
+sharpening stage leaves around warm bodies: an unsharp mask with a wide kernel; on visible cameras a narrow one, the
+over-sharpening of cheap cameras), JPEG compression blocks, motion blur (a line kernel: camera shake / long
+exposure), over / under exposure (a display-space gain with clipping), colour casts (per-channel gains: bad white
+balance, tinted light), lateral chromatic aberration (red and blue scaled about the centre in opposite senses) and
+high-gain sensor noise (the noise std multiplied).
 """
 
 from __future__ import annotations
@@ -51,6 +55,11 @@ class Degrade:
     halo: float = 0.0  # unsharp-mask strength of the thermal halo (0 = none)
     halo_sigma: float = 0.0  # its kernel sigma in pixels
     jpeg: int = 0  # JPEG quality of the compression round trip (0 = lossless)
+    motion: tuple = (0.0, 0.0)  # motion blur: (length in pixels, direction in rad); length < 1 = none
+    exposure: float = 1.0  # display-space gain (> 1 over-exposed and clipped, < 1 under-exposed)
+    cast: tuple = (1.0, 1.0, 1.0)  # per-channel (r, g, b) gains: colour cast
+    chroma_ab: float = 0.0  # lateral chromatic aberration: red/blue shift in pixels at the rim
+    noise_gain: float = 1.0  # multiplies the sensor noise std (high gain / low light)
 
 
 NO_DEGRADE = Degrade()
@@ -62,15 +71,30 @@ def random_degrade(rng: np.random.Generator, modality: str, size: int) -> Degrad
     direction = float(rng.uniform(0.0, 2 * np.pi))
     lowres = 1.0
     halo = sigma = 0.0
-    if modality == "thermal":
+    thermal = modality == "thermal"
+    if thermal:
         if rng.random() < 0.6:
             lowres = float(min(1.0, rng.uniform(160.0, 384.0) / size))
         if rng.random() < 0.6:
             halo, sigma = float(rng.uniform(0.3, 1.2)), float(rng.uniform(0.02, 0.06) * size)
-    elif rng.random() < 0.3:
-        lowres = float(rng.uniform(0.5, 0.8))
+    else:
+        if rng.random() < 0.3:
+            lowres = float(rng.uniform(0.5, 0.8))
+        if rng.random() < 0.3:
+            halo, sigma = float(rng.uniform(0.3, 1.0)), float(rng.uniform(0.8, 2.0))
     jpeg = int(rng.integers(30, 90)) if rng.random() < 0.7 else 0
-    return Degrade((amp, direction), lowres, halo, sigma, jpeg)
+    motion = (float(rng.uniform(2.0, 9.0)), float(rng.uniform(0.0, np.pi))) if rng.random() < 0.25 else (0.0, 0.0)
+    exposure = float(np.exp(rng.uniform(np.log(0.55), np.log(1.7)))) if rng.random() < 0.45 else 1.0
+    cast = (1.0, 1.0, 1.0)
+    ca = 0.0
+    if not thermal:
+        if rng.random() < 0.5:
+            g = rng.uniform(0.8, 1.2, 3)
+            cast = tuple(float(v) for v in g / g.mean())
+        if rng.random() < 0.3:
+            ca = float(rng.uniform(0.5, 2.5) * size / 640.0)
+    gain = float(rng.uniform(1.5, 3.0)) if rng.random() < 0.3 else 1.0
+    return Degrade((amp, direction), lowres, halo, sigma, jpeg, motion, exposure, cast, ca, gain)
 
 
 def random_look(rng: np.random.Generator, modality: str, switched: bool, cfg) -> Look:
@@ -95,6 +119,23 @@ def random_look(rng: np.random.Generator, modality: str, switched: bool, cfg) ->
                 float(rng.uniform(2.0, 4.0)), float(rng.uniform(0.2, 0.55)), wb, float(rng.uniform(0.75, 1.3)),
                 float(rng.uniform(1.8, 2.4)), contrast, noise, 0.0, blur, vign, float(rng.uniform(0.0, 0.05)),
                 float(rng.uniform(0.02, 0.2)))
+
+
+def motion_kernel(length: float, angle: float) -> np.ndarray:
+    """A normalised line kernel of ``length`` pixels at ``angle`` (rad) for motion blur (anti-aliased ends)."""
+    n = int(np.ceil(length)) | 1
+    n = max(n, 3)
+    k = np.zeros((n, n), np.float32)
+    c = (n - 1) / 2.0
+    for t in np.linspace(-length / 2, length / 2, 4 * n):
+        x, y = c + t * np.cos(angle), c + t * np.sin(angle)
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        fx, fy = x - x0, y - y0
+        for dx, dy, wgt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy),
+                            (1, 1, fx * fy)):
+            if 0 <= x0 + dx < n and 0 <= y0 + dy < n:
+                k[y0 + dy, x0 + dx] += wgt
+    return k / k.sum()
 
 
 def shade_params(look: Look) -> np.ndarray:
@@ -130,6 +171,9 @@ def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.rando
              float(camera.annulus[0]), float(camera.annulus[1]), float(look.disc_level), float(look.rim_level), val)
     import cv2
 
+    if degrade.exposure != 1.0 or degrade.cast != (1.0, 1.0, 1.0):
+        val *= (np.float32(degrade.exposure) * np.asarray(degrade.cast, np.float32))[None, None, :]
+        np.clip(val, 0.0, 1.0, out=val)
     if degrade.gradient[0] > 0:
         amp, ang = degrade.gradient
         u = ((np.arange(w, dtype=np.float32) - camera.centre[0])[None, :] * np.float32(np.cos(ang))
@@ -141,6 +185,15 @@ def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.rando
         np.clip(val, 0.0, 1.0, out=val)
     if look.blur > 0:
         val = cv2.GaussianBlur(val, (0, 0), look.blur)
+    if degrade.motion[0] >= 1.0:
+        val = cv2.filter2D(val, -1, motion_kernel(*degrade.motion), borderType=cv2.BORDER_REFLECT)
+    if degrade.chroma_ab > 0 and not thermal:
+        cx, cy = float(camera.centre[0]), float(camera.centre[1])
+        k = float(degrade.chroma_ab) / max(float(camera.annulus[1]), 1.0)
+        for c, sc in ((0, 1.0 + k), (2, 1.0 - k)):  # val is RGB: red out, blue in
+            m = np.array([[sc, 0.0, cx * (1 - sc)], [0.0, sc, cy * (1 - sc)]], np.float32)
+            val[:, :, c] = cv2.warpAffine(np.ascontiguousarray(val[:, :, c]), m, (w, h), flags=cv2.INTER_LINEAR,
+                                          borderMode=cv2.BORDER_REPLICATE)
     if degrade.lowres < 1.0:
         sw, sh = max(8, int(round(w * degrade.lowres))), max(8, int(round(h * degrade.lowres)))
         val = cv2.resize(cv2.resize(val, (sw, sh), interpolation=cv2.INTER_AREA), (w, h),
@@ -153,7 +206,7 @@ def finish(img: np.ndarray, valid: np.ndarray, look: Look, camera, rng: np.rando
         col = np.zeros(w)
         chroma = look.noise * 0.5
     out = np.empty((h, w, 3), np.uint8)
-    quantize(val, seed, float(look.noise), col, float(chroma), out)
+    quantize(val, seed, float(look.noise * degrade.noise_gain), col, float(chroma * degrade.noise_gain), out)
     if degrade.jpeg:
         ok, buf = cv2.imencode(".jpg", out, [cv2.IMWRITE_JPEG_QUALITY, int(degrade.jpeg)])
         if ok:

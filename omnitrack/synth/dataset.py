@@ -43,11 +43,12 @@ PRESETS: dict[str, dict[str, Any]] = {
                 "rigs": [("hyperbolic", "ceiling")], "height": (2.5, 3.5), "boards": 0},
     # mixed: the varied set the shipped model trains on: overhead fisheye weighted up (the real footage users
     # bring), low to high ceilings (people fill more or fewer pixels), crowds, and real-camera degradations
-    # (lighting gradient, low-res thermal, thermal halo, JPEG blocks; appearance.Degrade)
+    # (lighting gradient, low-res thermal, thermal halo / sharpening, JPEG blocks, motion blur, over/under exposure,
+    # colour casts, chromatic aberration, high-gain noise; appearance.Degrade); crowds of up to 22 people
     "mixed": {"size": (640, 1024), "frames": 150, "n_train": 8, "n_test": 4, "modality": "mixed",
               "rigs": [("hyperbolic", "ceiling"), ("parabolic", "ceiling"), ("fisheye", "ceiling"),
                        ("fisheye", "ceiling"), ("hyperbolic", "floor"), ("fisheye", "floor")],
-              "height": (2.3, 4.2), "floor_height": (0.6, 1.2), "people": (2, 16), "clutter": (8, 22),
+              "height": (2.3, 4.2), "floor_height": (0.6, 1.2), "people": (2, 22), "clutter": (8, 22),
               "degrade": True, "boards": 0},
     "boards": {"size": (640,), "frames": 0, "n_train": 0, "n_test": 0, "modality": "visible",
                "rigs": [("hyperbolic", "ceiling")], "height": (2.8, 2.8), "boards": 12},

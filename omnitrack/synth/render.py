@@ -122,8 +122,7 @@ def render_tables(table: RayTable, prims: np.ndarray, n_people: int, room: np.nd
     unocc = np.zeros(max(n_people, 1), np.int64)
     K.render(table.rays, table.valid, table.origin, table.tile, table.tdirs, table.thalf,
              np.ascontiguousarray(prims, np.float64), int(n_people), np.asarray(room, np.float64),
-             np.asarray(room_mat, np.float64), np.asarray(lights, np.float64).reshape(-1, 4),
-             np.asarray(shade, np.float64), np.asarray(blobs, np.float64).reshape(-1, 3),
+             np.asarray(room_mat, np.float64), pad_lights(lights), pad_shade(shade), pad_blobs(blobs),
              _noise_or_default(ntex), img, depth, obj, pid, unocc)
     s = table.supersample
     if s > 1:
@@ -133,6 +132,37 @@ def render_tables(table: RayTable, prims: np.ndarray, n_people: int, room: np.nd
         pid = pid[s // 2::s, s // 2::s].copy()
         unocc = unocc // (s * s)
     return RenderOut(img, depth, obj, pid, unocc[:n_people])
+
+
+def pad_lights(lights) -> np.ndarray:
+    """Lights as the kernel's (L, 8) rows: (L, 4) omni lights get a zero spot axis and exponent."""
+    a = np.asarray(lights, np.float64)
+    a = a.reshape(-1, a.shape[-1] if a.size else 4)
+    if a.shape[1] == 8:
+        return np.ascontiguousarray(a)
+    out = np.zeros((a.shape[0], 8))
+    out[:, :4] = a[:, :4]
+    return out
+
+
+def pad_shade(shade) -> np.ndarray:
+    """Shade parameters as the kernel's (8,): a 4-vector gets no sun."""
+    a = np.asarray(shade, np.float64).ravel()
+    out = np.zeros(8)
+    out[:len(a)] = a[:8]
+    return out
+
+
+def pad_blobs(blobs) -> np.ndarray:
+    """Floor blobs as the kernel's (B, 6) rows: (B, 3) = x, y, radius are round shadows of strength 1."""
+    a = np.asarray(blobs, np.float64)
+    a = a.reshape(-1, a.shape[-1] if a.size else 3)
+    if a.shape[1] == 6:
+        return np.ascontiguousarray(a)
+    out = np.zeros((a.shape[0], 6))
+    out[:, :3] = a[:, :3]
+    out[:, 5] = 1.0
+    return out
 
 
 def _noise_or_default(ntex):

@@ -4,7 +4,9 @@ from ``spec["seed"]`` only, so sequences render independently (``--jobs N``) and
 Ground truth per frame and person (DESIGN §4):
 - **polar box**: the tight annular sector about the camera centre containing the projection (``CameraModel.project``)
   of dense samples of every body part's *surface* (visible and occluded alike), widened by 0.5 px; the projection
-  of any 3-D point of the body lies inside it (the image of a solid is the image of its surface);
+  of any 3-D point of the body lies inside it (the image of a solid is the image of its surface). The body includes
+  everything the person wears or carries: hair, hat, coat, skirt, hands, backpack, bags (and strap), carried
+  folder/box, phone; floor shadows and sunlight patches are shading only and never enter any buffer but the image;
 - **visibility**: pixels whose nearest surface is this person ÷ pixels whose ray hits this person at all (the
   kernel counts both in one pass, so occlusion by people and clutter counts);
 - **world**: the feet position (x, y, 0) in metres in the world frame of :mod:`omnitrack.synth.render`;
@@ -82,8 +84,10 @@ def build_world(spec: dict, camera, cfg) -> SequenceWorld:
     clo, chi = spec.get("clutter") or cfg.clutter  # a preset may ask for busier rooms
     n_clutter = int(rng.integers(clo, chi + 1))
     objects = S.random_clutter(rng, room, n_clutter, look.t_bg)
-    lights = S.random_lights(rng, room) if not thermal else np.zeros((0, 4))
+    lights = S.random_lights(rng, room) if not thermal else np.zeros((0, 8))
     sc = S.Scene(room, objects, lights, look.ambient, look.falloff, np.array([0.0, 0.0, camera.height_m]))
+    if not thermal:
+        sc.sun, sc.patches, sc.shadow = S.random_sun(rng, room)
     n_frames = int(spec["frames"])
     fps = float(spec["fps"])
     view_r = visible_floor_radius(camera)
@@ -96,7 +100,7 @@ def build_world(spec: dict, camera, cfg) -> SequenceWorld:
     n_people = int(spec["people"])
     bodies, poses, behaviours = [], [], []
     for k in range(n_people):
-        body = people.random_body(rng, k + 1)
+        body = people.random_body(rng, k + 1, t_bg=look.t_bg if thermal else None)
         r = rng.random()
         if r < cfg.rapid_fraction:
             beh = "rush"
@@ -140,7 +144,7 @@ def iter_frames(spec: dict, camera, cfg, table: RayTable | None = None
     table = table or RayTable.build(camera, tile=cfg.tile)
     thermal = world.look.modality == "thermal"
     room, room_mat = S.pack_room(world.scene.room, thermal)
-    shade = appearance.shade_params(world.look)
+    shade = S.scene_shade(world.scene, world.look)
     noise_rng = np.random.default_rng([int(spec["seed"]), 1])
     ntex = noise_texture(np.random.default_rng([int(spec["seed"]), 2]))
     degrade = (appearance.random_degrade(np.random.default_rng([int(spec["seed"]), 3]), world.look.modality,
@@ -180,6 +184,6 @@ def render_sequence(spec: dict, camera, cfg, on_frame: Callable[[int, np.ndarray
             progress(1)
     extra = {"modality": spec["modality"], "polarity": "switched" if spec.get("switched") else "normal",
              "generator": "omnitrack synth", "seed": int(spec["seed"]),
-             "box_rule": "projected body surface samples, +0.5 px"}
+             "box_rule": "projected body surface samples (incl. hair, hat, coat, skirt, bags, carried items), +0.5 px"}
     return Annotations(sequence=spec["name"], image_size=tuple(camera.image_size), centre=tuple(camera.centre),
                        fps=fps, frames=frames, extra=extra)

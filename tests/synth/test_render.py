@@ -80,6 +80,31 @@ def test_intersections_match_naive_march(kind, rng):
     assert hits > 10
 
 
+def _random_points(p, rng, n=300):
+    """Random 3-D points on and inside a body part (any kind: ellipsoid, capsule, flat cylinder, box)."""
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    s = rng.uniform(0, 1, (n, 1)) ** (1 / 3)
+    if p.kind == "ellipsoid":
+        return np.concatenate([p.a + (u * p.radii) @ p.axes, p.a + (s * u * p.radii) @ p.axes])
+    if p.kind == "box":
+        c = rng.uniform(-1, 1, (n, 3))
+        face = rng.integers(0, 3, n)
+        c[np.arange(n), face] = np.sign(c[np.arange(n), face])  # half on the faces
+        c = np.concatenate([c, rng.uniform(-1, 1, (n, 3))])
+        return p.a + (c * p.radii) @ p.axes
+    t = rng.uniform(0, 1, (n, 1))
+    if p.kind == "cylinder":
+        e = (p.b - p.a) / np.linalg.norm(p.b - p.a)
+        v = u - (u @ e)[:, None] * e  # radial directions
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        rad = np.sqrt(rng.uniform(0, 1, (n, 1))) * p.radius
+        rad[: n // 2] = p.radius
+        t[n // 2:: 2] = np.round(t[n // 2:: 2])  # some on the caps
+        return p.a + t * (p.b - p.a) + v * rad
+    return p.a + t * (p.b - p.a) + u * p.radius
+
+
 def _world(size=160, people_n=4, seed=11, frames=3, modality="visible", mount="ceiling", switched=False):
     cam = get_preset("hyperbolic", size, mount, 2.8 if mount == "ceiling" else 1.0)
     spec = dict(name="t", seed=seed, modality=modality, switched=switched, frames=frames, fps=10.0,
@@ -122,17 +147,7 @@ def test_ground_truth_consistent_with_camera(mount, rng):
                 continue
             box = by_id[body.pid]
             # random 3-D points of the body (surface, by random directions, and interior)
-            pts = []
-            for p in parts:
-                u = rng.normal(size=(300, 3))
-                u /= np.linalg.norm(u, axis=1, keepdims=True)
-                s = rng.uniform(0, 1, (300, 1)) ** (1 / 3)
-                if p.kind == "ellipsoid":
-                    pts.append(p.a + (u * p.radii) @ p.axes)
-                    pts.append(p.a + (s * u * p.radii) @ p.axes)
-                else:
-                    t = rng.uniform(0, 1, (300, 1))
-                    pts.append(p.a + t * (p.b - p.a) + u * p.radius)
+            pts = [_random_points(p, rng) for p in parts]
             pix = project_world(cam, np.concatenate(pts))
             pix = pix[np.all(np.isfinite(pix), axis=1)]
             inside = point_in_polar_box(pix, box.polar, cam.centre)
