@@ -51,6 +51,25 @@ def fits_for(cs, heldout=False, folds=None):
     return out
 
 
+def cv2_omnidir_rms(cs) -> tuple[float, float]:
+    """cv2.omnidir.calibrate (skew free, its default) on the same corners → (Euclidean RMS over all corners, ξ)."""
+    import cv2
+
+    obj = [v.object_points.reshape(-1, 1, 3).astype(np.float64) for v in cs.views]
+    img = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in cs.views]
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-10)
+    _, K, xi, Dd, rv, tv, idx = cv2.omnidir.calibrate(obj, img, tuple(cs.image_size), None, None, None, 0, crit)
+    xi = float(np.ravel(xi)[0])
+    sq, n = 0.0, 0
+    for j, i in enumerate(np.asarray(idx).ravel()):
+        p, _ = cv2.omnidir.projectPoints(obj[i], rv[j], tv[j], K, xi, Dd)
+        e = np.sum((p.reshape(-1, 2) - img[i].reshape(-1, 2)) ** 2, axis=1)
+        sq, n = sq + float(e.sum()), n + len(e)
+    if n != sum(len(v.image_points) for v in cs.views):
+        raise RuntimeError("cv2.omnidir dropped views; the RMS would not be over all corners")
+    return math.sqrt(sq / n), xi
+
+
 def reference_table(D: Path, lines: list[str]):
     from omnitrack.camera.calibrate import corners as C
     from omnitrack.config.calibrate import CalibrateConfig
@@ -59,10 +78,15 @@ def reference_table(D: Path, lines: list[str]):
 
     d = json.loads((D / "ocamcalib/reference/CalibData_ALL2.json").read_text())
     lines += ["## OCamCalib sub-pixel corners (CalibData_ALL2.json) — Euclidean RMS px", "",
-              "| set | views | mei (s=0) | mei (skew free) | scaramuzza (degree by CV) | scaramuzza deg 4 | best | "
-              "anchor one / each | one ok | each ok | LOVO held-out mei / mei+skew / scaramuzza | LOVO picks | "
+              "Every RMS is over ALL corners of the set (no corner is dropped from the reported figure; the robust "
+              "pass set no corner aside on these sets: outliers column). cv2.omnidir: `cv2.omnidir.calibrate` "
+              "(opencv-contrib, skew free — its default) run here on the same corners, Euclidean RMS at full "
+              "precision. scaramuzza deg 4 is Urban's model (a1 = 0, degree 4).", "",
+              "| set | views | outliers | cv2.omnidir here (ξ) | mei (s=0) | mei (skew free) | scaramuzza (degree by CV) | "
+              "scaramuzza deg 4 | best | anchor one / each | one ok | each ok | "
+              "LOVO held-out mei / mei+skew / scaramuzza | LOVO picks | "
               f"{HELDOUT_FOLDS}-fold held-out (the stage's auto) | auto picks |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for rec in d["calibrations"]:
         name = rec["calib_name"]
         cs = C.from_ocamcalib_record(rec)
@@ -72,11 +96,18 @@ def reference_table(D: Path, lines: list[str]):
         ho = {k: f[k].heldout_rms for k in ("mei", "mei+skew", "scaramuzza")}
         pick = min(ho, key=ho.get)
         one, each = ANCHORS[name]
-        each_ok = max(f["mei"].rms, f["scaramuzza"].rms) <= each + 5e-4
-        lines.append(f"| {name} | {len(cs.views)} | {f['mei'].rms:.4f} (ξ {f['mei'].camera.xi:.3f}) | "
-                     f"{f['mei+skew'].rms:.4f} | {f['scaramuzza'].rms:.4f} (N={f['scaramuzza'].extra['degree']}) | "
-                     f"{f['_scaramuzza_deg4_rms']:.4f} | {best:.4f} | {one} / {each} | "
-                     f"{'yes' if best <= one + 5e-4 else 'no'} | {'yes' if each_ok else 'no'} | "
+        ocv, ocv_xi = cv2_omnidir_rms(cs)
+        n_out = sum(int((~f[k].solution.inliers).sum()) for k in ("mei", "mei+skew", "scaramuzza"))
+        # at the issue's precision (3 decimals)
+        mei_ok = round(f["mei"].rms, 3) <= each
+        each_ok = "yes" if mei_ok and round(f["scaramuzza"].rms, 3) <= each else \
+            ("scaramuzza deg 4 only" if mei_ok and round(f["_scaramuzza_deg4_rms"], 3) <= each else "no")
+        lines.append(f"| {name} | {len(cs.views)} | {n_out} | {ocv:.6f} ({ocv_xi:.3f}) | "
+                     f"{f['mei'].rms:.6f} (ξ {f['mei'].camera.xi:.3f}) | "
+                     f"{f['mei+skew'].rms:.6f} | {f['scaramuzza'].rms:.5f} (N={f['scaramuzza'].extra['degree']}) | "
+                     f"{f['_scaramuzza_deg4_rms']:.5f} | {best:.6f} | {one} / {each} | "
+                     f"{'yes' if round(best, 3) <= one else 'no'}{' (≤ cv2.omnidir here)' if best <= ocv + 1e-7 else ''} | "
+                     f"{each_ok} | "
                      f"{ho['mei']:.4f} / {ho['mei+skew']:.4f} / {ho['scaramuzza']:.4f} | {pick} | "
                      f"{kf['mei']:.4f} / {kf['mei+skew']:.4f} / {kf['scaramuzza']:.4f} | {f['_kfold_pick']} |")
         print(lines[-1], flush=True)
@@ -89,6 +120,7 @@ def detection_table(D: Path, lines: list[str]):
     lines += ["## Own corner detection on the raw images", "",
               "| set | images | views found | detectors | mei RMS (ξ) | mei+skew RMS | scaramuzza RMS (N) | detect s | "
               "fit s |", "|---|---|---|---|---|---|---|---|---|"]
+    notes = []
     for name, (rel, pat, sq) in SETS.items():
         files = C.list_images(D / rel)
         t = time.perf_counter()
@@ -99,6 +131,8 @@ def detection_table(D: Path, lines: list[str]):
             meth[v] = meth.get(v, 0) + 1
         if len(cs.views) >= 3:
             f = fits_for(cs)
+            if name == "mei-paracatadioptric":
+                notes += [f"{name}: " + r for r in xi_profile_rows(cs, f["mei"])]
             row = (f"{f['mei'].rms:.4f} ({f['mei'].camera.xi:.3f}) | {f['mei+skew'].rms:.4f} | "
                    f"{f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) | {td:.1f} | {f['_time']:.1f}")
         else:
@@ -112,12 +146,12 @@ def detection_table(D: Path, lines: list[str]):
                      f"({f['mei'].camera.xi:.3f}) | {f['mei+skew'].rms:.4f} | {f['scaramuzza'].rms:.4f} ({f['scaramuzza'].extra['degree']}) "
                      f"| – | {f['_time']:.1f} |")
         print(lines[-1], flush=True)
-    lines.append("")
+    lines += [""] + notes + [""]
 
 
 def synthetic_table(lines: list[str]):
     from omnitrack.camera import MeiCamera
-    from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, synthetic
+    from omnitrack.camera.calibrate import bundle, fit_mei, fit_scaramuzza, mei_fit, synthetic
     from omnitrack.config.calibrate import CalibrateConfig
 
     cfg = CalibrateConfig()
@@ -126,23 +160,80 @@ def synthetic_table(lines: list[str]):
                      annulus=(60, 370))
     a0, a1 = (float(v) for v in true.ray_angle(np.array([63.0, 367.0])))
     lines += ["## Synthetic boards (true Mei camera, 9x6 boards spread over the annulus, σ = 0.2 px per coordinate)",
-              "", "Protocols: 20 boards (the benchmark's), and 30 boards (the ray error is noise-limited: it falls "
-              "roughly as 1/√boards). Every seed of each protocol is listed.", "",
+              "", "Boards cover radii 61–370 px of the 60–370 px annulus, so the ray error (every 4th annulus pixel, "
+              "after the best global rotation — a central camera's frame is only defined up to one) is not an "
+              "extrapolation. 'from truth': the same bundle adjustment started at the true intrinsics and poses "
+              "reaches the same optimum (Δ RMS ≈ 0), so the ray error is the estimation noise of the ML estimate for "
+              "that draw of boards and noise, not a convergence failure. 20 boards × 10 seeds (the benchmark's "
+              "protocol), 30 boards × 3 seeds.", "",
               "| boards | seed | model | RMS px | noise floor px | ratio | ray err RMS deg (aligned) | max deg | "
-              "RMS deg (raw frame) |", "|---|---|---|---|---|---|---|---|---|"]
-    for n_boards, seed in [(20, s) for s in (0, 1, 2)] + [(30, s) for s in (0, 1, 2)]:
-        cs, _ = synthetic.board_views(true, n_boards, (9, 6), 30.0, 0.2, np.random.default_rng(seed),
-                                      distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
-        for fn in (lambda c: fit_mei(c, cfg, False), lambda c: fit_scaramuzza(c, cfg)):
-            f = fn(cs)
+              "RMS deg (raw frame) | Δ RMS from truth px |", "|---|---|---|---|---|---|---|---|---|---|"]
+    summary: dict = {}
+    for n_boards, seed, models in [(20, s, ("mei", "scaramuzza")) for s in range(10)] + \
+            [(30, s, ("mei",)) for s in (0, 1, 2)]:
+        cs, poses = synthetic.board_views(true, n_boards, (9, 6), 30.0, 0.2, np.random.default_rng(seed),
+                                          distance=(135.0, 324.0), angle_range=(a0, a1), max_tilt_deg=50)
+        for model in models:
+            f = fit_mei(cs, cfg, False) if model == "mei" else fit_scaramuzza(cs, cfg)
             m = f.solution.residuals.size
             floor = 0.2 * math.sqrt(2) * math.sqrt((m - f.solution.jac.shape[1]) / m)
             mx, rms = synthetic.ray_error_deg(true, f.camera)
             _, rraw = synthetic.ray_error_deg(true, f.camera, align=False)
-            lines.append(f"| {n_boards} | {seed} | {f.model} | {f.rms:.4f} | {floor:.4f} | {f.rms / floor:.3f} | {rms:.4f} | "
-                         f"{mx:.4f} | {rraw:.4f} |")
+            dtruth = "–"
+            if model == "mei":
+                free = np.ones(mei_fit.N_INTR, bool)
+                free[mei_fit.NAMES.index("s")] = False
+                st = bundle.adjust(mei_fit.project, mei_fit.from_camera(true), poses, bundle.Data.from_views(cs.views),
+                                   free, None)
+                dtruth = f"{f.rms - st.rms:+.1e}"
+            summary.setdefault((n_boards, model), []).append(rms)
+            lines.append(f"| {n_boards} | {seed} | {f.model} | {f.rms:.4f} | {floor:.4f} | {f.rms / floor:.3f} | "
+                         f"{rms:.4f} | {mx:.4f} | {rraw:.4f} | {dtruth} |")
             print(lines[-1], flush=True)
+    lines += ["", "| boards | model | seeds | ray err RMS deg: median | mean | max | seeds < 0.05° |",
+              "|---|---|---|---|---|---|---|"]
+    for (nb, model), v in summary.items():
+        v = np.array(v)
+        lines.append(f"| {nb} | {model} | {len(v)} | {np.median(v):.4f} | {v.mean():.4f} | {v.max():.4f} | "
+                     f"{int((v < 0.05).sum())}/{len(v)} |")
     lines.append("")
+
+
+def xi_profile_rows(cs, fit) -> list[str]:
+    """The same corners with ξ fixed at 1 (parabolic mirror): its RMS and how far its rays are from the free fit's
+    over the radii the boards cover (ξ, f and k1 are coupled: nearly the same ray map for different ξ)."""
+    from omnitrack.camera.calibrate import bundle, mei_fit
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    data = bundle.Data.from_views(cs.views)
+    free = np.ones(mei_fit.N_INTR, bool)
+    free[[mei_fit.NAMES.index("xi"), mei_fit.NAMES.index("s")]] = False
+    i0 = fit.solution.intr.copy()
+    i0[0] = 1.0
+    s1 = bundle.adjust(mei_fit.project, i0, fit.solution.poses, data, free,
+                       bundle.Robust.from_config(CalibrateConfig()))
+    cam1 = mei_fit.to_camera(s1, cs.image_size)
+    c = fit.camera.centre
+    ro = np.hypot(data.obs[:, 0] - c[0], data.obs[:, 1] - c[1])
+    w, h = cs.image_size
+    px = np.stack(np.meshgrid(np.arange(0, w, 4), np.arange(0, h, 4)), -1).reshape(-1, 2).astype(float)
+    r = np.hypot(px[:, 0] - c[0], px[:, 1] - c[1])
+    px = px[(r >= ro.min()) & (r <= ro.max())]
+    a, b = fit.camera.unproject(px), cam1.unproject(px)
+    ok = np.all(np.isfinite(a), axis=1) & np.all(np.isfinite(b), axis=1)
+    a, b = a[ok], b[ok]
+    U, _, Vt = np.linalg.svd(b.T @ a)
+    b = b @ (U @ np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt))]) @ Vt)
+    ang = np.degrees(np.arccos(np.clip(np.sum(a * b, axis=1), -1.0, 1.0)))
+    n = len(data.obs)
+    # likelihood-ratio statistic of ξ = 1 (Gaussian corner noise, σ² per coordinate from the free fit)
+    lr = n * (s1.rms ** 2 - fit.rms ** 2) / (fit.rms ** 2 / 2.0)
+    p = fit.param_values
+    return [f"ξ analysis: free fit ξ {p[0]:.3f} ± {fit.param_std[0]:.3f} (formal), f {p[1]:.1f}, k1 {p[5]:+.3f}, "
+            f"RMS {fit.rms:.4f} px; ξ fixed at 1: f {s1.intr[1]:.1f}, k1 {s1.intr[5]:+.3f}, RMS {s1.rms:.4f} px "
+            f"(+{100 * (s1.rms / fit.rms - 1):.2f} %); ray difference between the two over the board radii "
+            f"{ro.min():.0f}–{ro.max():.0f} px: RMS {math.sqrt(np.mean(ang ** 2)):.3f}°, max {ang.max():.3f}°; "
+            f"likelihood-ratio statistic of ξ = 1: {lr:.1f} (χ²₁ 95 % = 3.84, 99 % = 6.63)."]
 
 
 def rim_table(D: Path, lines: list[str]):
@@ -159,6 +250,9 @@ def rim_table(D: Path, lines: list[str]):
              ("pyomniunwarp v0.1", D / "pyomniunwarp-catadioptric/v0.1/example.jpg",
               (608.819613 + 310, 489.624522 + 80), "scara.yaml centre + crop offset (310, 80)",
               (540.0, "author Rmax of panoramic_rectify(cropped, 540, 200) in the package example")),
+             ("pyomniunwarp v0.1 (Mei centre)", D / "pyomniunwarp-catadioptric/v0.1/example.jpg",
+              (616.8343 + 310, 518.7617 + 80), "mei.yaml centre + crop offset (310, 80); 30 px from scara.yaml's",
+              (540.0, "as above")),
              ("opencv-omnidir (18 frames)", D / "opencv-omnidir/images", None, "none known", "texture")]
     lines += ["## Mirror-rim mode", "",
               "Reference radius: the data author's own unwarping radius where one is published (pyomniunwarp); "
@@ -166,9 +260,11 @@ def rim_table(D: Path, lines: list[str]):
               "the detected centre when none is known) — of the intensity, or of the texture energy for "
               "opencv-omnidir, whose bright shaded wall gives a stronger intensity gradient than the rim. "
               "Fit RMS: residual of the inlier edge points to the fitted circle.", "",
-              "| frames | centre found | reference centre | centre err px | r_max | reference r | r err % | r_min | "
-              "fit RMS px | rim inliers |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              "Blind-disc centre: the centre of the separately fitted circle of the camera's own reflection (the blind "
+              "disc), which lies on the mirror axis — an independent check of the rim centre.", "",
+              "| frames | centre found | reference centre | centre err px | blind-disc centre (dist to rim centre) | "
+              "r_max | reference r | r err % | r_min | fit RMS px | rim inliers | centre ≤ 5 px | r ≤ 2 % |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, p, c, why, ref in cases:
         img = rim.mean_frame(p)
         det = rim.detect_rim(img)
@@ -180,10 +276,15 @@ def rim_table(D: Path, lines: list[str]):
         else:
             rr, rwhy = ref
         dc = math.hypot(det["centre"][0] - refc[0], det["centre"][1] - refc[1]) if c else float("nan")
+        bd = det.get("disc_centre")
+        bds = "–" if bd is None else (f"({bd[0]:.1f}, {bd[1]:.1f}) "
+                                      f"({math.hypot(bd[0] - det['centre'][0], bd[1] - det['centre'][1]):.1f})")
+        rerr = 100 * (det['r_max'] - rr) / rr
         lines.append(f"| {name} | ({det['centre'][0]:.1f}, {det['centre'][1]:.1f}) | "
-                     f"{'(%.1f, %.1f)' % c if c else '–'} ({why}) | {dc:.2f} | {det['r_max']:.1f} | {rr:.1f} "
-                     f"({rwhy}) | {100 * (det['r_max'] - rr) / rr:+.2f} | {det['r_min']:.1f} | "
-                     f"{det['rim_fit_rms_px']:.2f} | {det['rim_inlier_fraction']:.2f} |")
+                     f"{'(%.1f, %.1f)' % c if c else '–'} ({why}) | {dc:.2f} | {bds} | {det['r_max']:.1f} | {rr:.1f} "
+                     f"({rwhy}) | {rerr:+.2f} | {det['r_min']:.1f} | "
+                     f"{det['rim_fit_rms_px']:.2f} | {det['rim_inlier_fraction']:.2f} | "
+                     f"{'–' if not c else ('yes' if dc <= 5 else 'no')} | {'yes' if abs(rerr) <= 2 else 'no'} |")
         print(lines[-1], flush=True)
     lines.append("")
 

@@ -336,3 +336,48 @@ def test_auto_kfold_heldout_protocol():
     assert best.heldout_rms == min(f.heldout_rms for f in fits.values())
     # the skew-free start gives the skew fit at least the skew-free optimum
     assert fits["mei+skew"].rms <= fits["mei"].rms + 1e-9
+
+
+def test_mei_skew_matches_cv2_omnidir_on_toolbox_corners(shared_data):
+    """Same model (Mei + skew) and the same corners as cv2.omnidir.calibrate: our optimum is at least as low
+    (Euclidean RMS over ALL corners, nothing dropped) — golden: cv2.omnidir 0.3261283 on VMRImage."""
+    import cv2
+
+    d = json.loads((shared_data / "ocamcalib/reference/CalibData_ALL2.json").read_text())
+    rec = next(r for r in d["calibrations"] if r["calib_name"] == "VMRImage")
+    cs = C.from_ocamcalib_record(rec)
+    obj = [v.object_points.reshape(-1, 1, 3).astype(np.float64) for v in cs.views]
+    img = [v.image_points.reshape(-1, 1, 2).astype(np.float64) for v in cs.views]
+    crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 300, 1e-10)
+    rms_cv, *_ = cv2.omnidir.calibrate(obj, img, cs.image_size, None, None, None, 0, crit)
+    assert abs(rms_cv - 0.3261283) < 1e-5
+    fit = fit_mei(cs, CFG, True)
+    assert not (~fit.solution.inliers).any()  # the reported RMS is over every corner
+    assert fit.rms <= rms_cv + 1e-7
+
+
+def test_synthetic_fit_is_the_ml_optimum():
+    """The ray error on synthetic boards is estimation noise, not a convergence failure: the bundle adjustment
+    started at the true intrinsics and poses reaches the same optimum as the blind fit."""
+    true, cs = _synthetic(8, 3)
+    fit = fit_mei(cs, CFG, False)
+    rng_free = np.ones(mei_fit.N_INTR, bool)
+    rng_free[mei_fit.NAMES.index("s")] = False
+    data = bundle.Data.from_views(cs.views)
+    # true poses by a pose-only fit at the true intrinsics, then the full adjustment from there
+    ti = mei_fit.from_camera(true)
+    p0 = np.array([bundle.fit_pose(mei_fit.project, ti, fit.solution.poses[v], data.subset([v]))[0]
+                   for v in range(data.n_views)])
+    s = bundle.adjust(mei_fit.project, ti, p0, data, rng_free, None)
+    assert abs(fit.rms - s.rms) < 1e-6
+    assert np.allclose(fit.solution.intr, s.intr, rtol=1e-4, atol=1e-3)
+
+
+def test_rim_centre_agrees_with_blind_disc_on_pyomniunwarp_v02(shared_data):
+    """v0.2: the rim circle and the separately fitted blind disc (the camera's reflection, on the mirror axis)
+    share a centre within 4 px; the radius is the mirror's (author's ROI 600 px), not the housing's."""
+    det = rim.detect_rim(rim.mean_frame(shared_data / "pyomniunwarp-catadioptric/v0.2/example.jpg"))
+    bd = det["disc_centre"]
+    assert bd is not None
+    assert math.hypot(bd[0] - det["centre"][0], bd[1] - det["centre"][1]) < 4.0
+    assert abs(det["r_max"] - 600.0) / 600.0 < 0.02 and 200 < det["r_min"] < 260

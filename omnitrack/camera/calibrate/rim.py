@@ -236,7 +236,9 @@ def _rim_edges(img_sm, centre, r0: float):
 
 
 def detect_rim(img: np.ndarray, seed: int = 0) -> dict:
-    """Rim circle and blind disc of a mean frame → dict(centre, r_max, r_min, inlier fractions).
+    """Rim circle and blind disc of a mean frame → dict(centre, r_max, r_min, inlier fractions, rim fit RMS,
+    ``disc_centre``: the blind disc's own circle centre, or None when no disc was found — the camera's reflection
+    is centred on the mirror axis, so it is an independent check of the rim centre).
 
     The mirror boundary is where the mirrored scene (high local texture) gives way to the housing or a plain
     background (low texture): a coarse radius from the texture step about the current centre, then per-ray edges
@@ -277,12 +279,14 @@ def detect_rim(img: np.ndarray, seed: int = 0) -> dict:
     inner, inl = fit_circle_ransac(pts, rng, centre_near=(cx, cy), centre_tol=0.05 * r_max)
     r_min = 0.0
     frac_in = 0.0
+    disc_centre = None
     if inner is not None and inl.sum() >= INNER_MIN_INLIERS * N_RAYS and inner[2] < r_max:
         r_min = inner[2]
         frac_in = float(inl.sum()) / N_RAYS
+        disc_centre = (float(inner[0]), float(inner[1]))
     return {"centre": (float(cx), float(cy)), "r_max": float(r_max), "r_min": float(r_min),
             "rim_inlier_fraction": frac, "rim_fit_rms_px": fit_rms, "disc_inlier_fraction": frac_in,
-            "image_size": (w, h)}
+            "disc_centre": disc_centre, "image_size": (w, h)}
 
 
 def annulus_camera(path, mount="ceiling", height_m=None, seed: int = 0):
