@@ -98,6 +98,7 @@ track:
   tracker: polar-pf  # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)
   seed: 0  # seed of the numpy Generator driving every particle draw
   min_prob: 0.3  # detections with Platt prob below this are ignored
+  birth_prob: 0.5  # only detections with prob >= this start / confirm tracks; those in
   n_particles: 200  # particles per person at birth and when tracking is easy
   n_min: 100  # lower bound of the adaptive particle count
   n_max: 1000  # upper bound of the adaptive particle count
@@ -111,7 +112,7 @@ track:
   sigma_elev_deg: 0.2  # elevation process noise per frame, degrees (camera mode only, floor)
   sigma_vel: 0.02  # angular/radial velocity noise per frame², fraction of the person size
   sigma_scale: 0.02  # log-scale random-walk noise per frame
-  velocity_damping: 0.9  # ω ← damping·ω each frame (1 = pure constant velocity)
+  velocity_damping: 1.0  # ω ← damping·ω each frame (1 = pure constant velocity; 0.9 lost fast movers)
   mix_cv: 0.7  # proposal mixture: constant angular velocity share
   mix_rw: 0.2  # proposal mixture: random walk with larger noise share
   mix_stop: 0.1  # proposal mixture: stop / reverse share (ω → 0 or −ω)
@@ -126,20 +127,20 @@ track:
   obs_size_sigma: 0.2  # detection likelihood std of log scale
   obs_floor: 0.001  # likelihood floor (clutter / outlier term)
   kappa: 3.0  # sharpening exponent of the appearance posterior, p^κ
-  appearance_seen: 0.01  # with a matched detection: use the appearance only if the cloud's best P >= this
+  appearance_seen: 1.0  # with a matched detection: use the appearance too if the cloud's best P >= this
   appearance_min: 0.9  # without one: update from the appearance alone if its best P >= this, else coast
   gate: 0.8  # association gate: normalised distance in person sizes
   gate_growth: 0.1  # gate widening per missed frame (lost tracks), person sizes
   gate_max: 3.0  # widest gate
   miss_penalty: 0.05  # cost added per missed frame, so fresh tracks win ties
-  birth_k: 3  # consistent detections before a tentative track is confirmed
+  birth_k: 4  # consistent detections before a tentative track is confirmed
   birth_misses: 1  # misses tolerated while tentative
   death_m: 5  # misses after which a confirmed track stops being output (becomes lost)
   reid_window: 30  # frames a lost track is kept for re-identification by predicted position
   birth_suppress: 0.5  # no birth from a detection closer than this (cost units) to a confirmed track
   emit_tentative: true  # once confirmed, also output the frames a track spent tentative (offline)
   fill_gaps: true  # output missed frames (interpolated) once re-associated; else coast online
-  size_smoothing: 0.7  # EMA weight of a new detection's polar box size
+  size_smoothing: 0.4  # EMA weight of a new detection's polar box size
   min_size_px: 4.0  # floor of the person width / length, pixels
   iou_threshold: 0.2  # minimum axis-aligned IoU for a kalman-xy association
   kalman_q: 0.05  # process noise, fraction of the box size per frame

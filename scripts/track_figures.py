@@ -25,10 +25,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 OMNITRACK = [sys.executable, "-m", "omnitrack"]
-# Tracker settings tuned on the synthetic demo's TRAIN split (scripts/track_figures.py --split train, and a grid over
-# these keys there), never on the test split: the detector's operating point (its Platt posteriors are high on people
-# and it fires ~1 near-duplicate per person below 0.97) and a short coast. Applied to every variant alike.
-TUNED = {"track": {"min_prob": 0.97, "death_m": 3}}
+# Tracker settings beyond the config defaults. The defaults themselves are tuned on the synthetic demo's TRAIN split
+# (scripts/track_figures.py --split train and a seeded grid there), never on the test split, so nothing is added.
+TUNED: dict = {}
 VARIANTS = [  # (name, extra track options)
     ("polar-pf, detections + appearance", []),
     ("polar-pf, detections only", ["--detections-only"]),
@@ -89,7 +88,7 @@ def main(argv=None) -> int:
     ds, wsp = args.dataset.resolve(), args.workspace.resolve()
     ws = Workspace(wsp)
     cfg_path = args.config
-    if cfg_path is None and not args.defaults:
+    if cfg_path is None and not args.defaults and TUNED:
         import yaml
 
         cfg_path = wsp / "figures" / "track-tuned.yaml"

@@ -21,6 +21,8 @@ class TrackConfig:
     tracker: str = "polar-pf"            # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)
     seed: int = 0                        # seed of the numpy Generator driving every particle draw
     min_prob: float = 0.3                # detections with Platt prob below this are ignored
+    birth_prob: float = 0.5              # only detections with prob >= this start / confirm tracks; those in
+                                         # [min_prob, birth_prob) only continue confirmed tracks (ByteTrack 2nd stage)
     # --- particle filter ------------------------------------------------------------------------------------------
     n_particles: int = 200               # particles per person at birth and when tracking is easy
     n_min: int = 100                     # lower bound of the adaptive particle count
@@ -35,7 +37,7 @@ class TrackConfig:
     sigma_elev_deg: float = 0.2          # elevation process noise per frame, degrees (camera mode only, floor)
     sigma_vel: float = 0.02              # angular/radial velocity noise per frame², fraction of the person size
     sigma_scale: float = 0.02            # log-scale random-walk noise per frame
-    velocity_damping: float = 0.9        # ω ← damping·ω each frame (1 = pure constant velocity)
+    velocity_damping: float = 1.0        # ω ← damping·ω each frame (1 = pure constant velocity; 0.9 lost fast movers)
     mix_cv: float = 0.7                  # proposal mixture: constant angular velocity share
     mix_rw: float = 0.2                  # proposal mixture: random walk with larger noise share
     mix_stop: float = 0.1                # proposal mixture: stop / reverse share (ω → 0 or −ω)
@@ -50,21 +52,23 @@ class TrackConfig:
     obs_size_sigma: float = 0.2          # detection likelihood std of log scale
     obs_floor: float = 1e-3              # likelihood floor (clutter / outlier term)
     kappa: float = 3.0                   # sharpening exponent of the appearance posterior, p^κ
-    appearance_seen: float = 0.01        # with a matched detection: use the appearance only if the cloud's best P >= this
+    appearance_seen: float = 1.0         # with a matched detection: use the appearance too if the cloud's best P >= this
+                                         # (1 = never: the appearance only bridges missed detections; multiplying it
+                                         # into matched updates pulled boxes off the people, train split MOTA −0.05)
     appearance_min: float = 0.9          # without one: update from the appearance alone if its best P >= this, else coast
     # --- association and lifecycle (both trackers) ----------------------------------------------------------------
     gate: float = 0.8                    # association gate: normalised distance in person sizes
     gate_growth: float = 0.1             # gate widening per missed frame (lost tracks), person sizes
     gate_max: float = 3.0                # widest gate
     miss_penalty: float = 0.05           # cost added per missed frame, so fresh tracks win ties
-    birth_k: int = 3                     # consistent detections before a tentative track is confirmed
+    birth_k: int = 4                     # consistent detections before a tentative track is confirmed
     birth_misses: int = 1                # misses tolerated while tentative
     death_m: int = 5                     # misses after which a confirmed track stops being output (becomes lost)
     reid_window: int = 30                # frames a lost track is kept for re-identification by predicted position
     birth_suppress: float = 0.5          # no birth from a detection closer than this (cost units) to a confirmed track
     emit_tentative: bool = True          # once confirmed, also output the frames a track spent tentative (offline)
     fill_gaps: bool = True               # output missed frames (interpolated) once re-associated; else coast online
-    size_smoothing: float = 0.7          # EMA weight of a new detection's polar box size
+    size_smoothing: float = 0.4          # EMA weight of a new detection's polar box size
     min_size_px: float = 4.0             # floor of the person width / length, pixels
     # --- kalman-xy baseline ---------------------------------------------------------------------------------------
     iou_threshold: float = 0.2           # minimum axis-aligned IoU for a kalman-xy association
@@ -90,7 +94,7 @@ class TrackConfig:
                   "min_size_px", "kalman_r", "rw_factor", "kld_z"):
             if not getattr(self, k) > 0:
                 bad(k, getattr(self, k), "a value > 0")
-        for k in ("min_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
+        for k in ("min_prob", "birth_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
                   "iou_threshold", "mix_cv", "mix_rw", "mix_stop", "appearance_min",
                   "appearance_seen"):
             if not 0 <= getattr(self, k) <= 1:

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from ..geometry import TWO_PI
 from .motion import LOGS, PHI, U, WPHI, WU, RotationalMotion, circular_mean, reflect_and_wrap
 from .likelihood import polar_offsets
 
@@ -152,10 +153,17 @@ class ParticleFilter:
         """Weighted estimate: circular mean azimuth, mean radius, velocities, scale, and the cloud's spread (px)."""
         w = self.weights
         s = self.state
-        phi = circular_mean(s[PHI], w)
-        u = float(np.dot(w, s[U]))
-        r = float(self.radial.to_r(u))
-        t, d = polar_offsets(s[PHI], self.radii(), phi, r)
+        # position: the weighted mean in the image plane — continuous across θ = 0 and through the centre, where
+        # the cloud straddles azimuths φ and φ + π and a circular mean of φ alone would point anywhere
+        radii = self.radii()
+        c, sn = np.cos(s[PHI]), np.sin(s[PHI])
+        cx, cy = float(np.dot(w, radii * c)), float(np.dot(w, radii * sn))
+        r = math.hypot(cx, cy)
+        phi = math.atan2(cy, cx) % TWO_PI if r > 1e-9 else circular_mean(s[PHI], w)
+        u = float(self.radial.to_u(r))
+        cp, sp = math.cos(phi), math.sin(phi)
+        t = radii * (sn * cp - c * sp)   # polar_offsets(φ_i, r_i, phi, r) from the cached sines and cosines
+        d = radii * (c * cp + sn * sp) - r
         return {"theta": phi, "u": u, "r": r, "omega_phi": float(np.dot(w, s[WPHI])),
                 "omega_u": float(np.dot(w, s[WU])), "scale": float(math.exp(float(np.dot(w, s[LOGS])))),
                 "spread_t": float(math.sqrt(float(np.dot(w, t * t)))),

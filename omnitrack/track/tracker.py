@@ -73,8 +73,6 @@ class _Manager:
 
     # --- per frame ----------------------------------------------------------------------------------------------
     def step(self, frame: int, boxes, probs) -> None:
-        from scipy.optimize import linear_sum_assignment
-
         cfg = self.cfg
         boxes = np.asarray(boxes, dtype=float).reshape(-1, 4)
         probs = np.asarray(probs, dtype=float).reshape(-1)
@@ -83,18 +81,16 @@ class _Manager:
         for t in self.tracks:
             t.model.predict(frame)
         self.observe(frame)
-        matched_t, matched_d = [], []
-        if self.tracks and len(boxes):
-            c = self.cost(self.tracks, boxes)
-            pen = np.array([cfg.miss_penalty * min(t.misses, 20) + (0.01 if t.status == TENTATIVE else 0.0)
-                            for t in self.tracks])
-            c = c + pen[:, None]
-            finite = np.isfinite(c)
-            if finite.any():
-                ri, ci = linear_sum_assignment(np.where(finite, c, _BIG))
-                ok = finite[ri, ci]
-                matched_t, matched_d = list(ri[ok]), list(ci[ok])
-        used = np.zeros(len(boxes), bool)
+        # two-stage association (ByteTrack): every track against the high-score detections, then the confirmed
+        # tracks left over against the low-score ones; only high-score detections start tracks
+        high = probs >= cfg.birth_prob
+        matched_t, matched_d = self._associate(list(range(len(self.tracks))), np.flatnonzero(high), boxes)
+        if (~high).any():
+            mt0 = set(matched_t)
+            rest = [i for i, t in enumerate(self.tracks) if i not in mt0 and t.status == CONFIRMED]
+            mt2, md2 = self._associate(rest, np.flatnonzero(~high), boxes)
+            matched_t, matched_d = matched_t + mt2, matched_d + md2
+        used = ~high
         used[matched_d] = True
         mt = set(matched_t)
         for ti, di in zip(matched_t, matched_d):
@@ -127,6 +123,26 @@ class _Manager:
                 free = free[~dup]
             for j in free:
                 self._birth(frame, boxes[j], probs[j])
+
+    def _associate(self, ti, di, boxes) -> tuple[list, list]:
+        """Hungarian matching of tracks ``ti`` (indices into self.tracks) to detections ``di`` on the gated cost;
+        returns matched (track index, detection index) lists."""
+        from scipy.optimize import linear_sum_assignment
+
+        if not len(ti) or not len(di):
+            return [], []
+        cfg = self.cfg
+        tracks = [self.tracks[i] for i in ti]
+        c = self.cost(tracks, boxes[di])
+        pen = np.array([cfg.miss_penalty * min(t.misses, 20) + (0.01 if t.status == TENTATIVE else 0.0)
+                        for t in tracks])
+        c = c + pen[:, None]
+        finite = np.isfinite(c)
+        if not finite.any():
+            return [], []
+        ri, ci = linear_sum_assignment(np.where(finite, c, _BIG))
+        ok = finite[ri, ci]
+        return [ti[k] for k in ri[ok]], [int(di[k]) for k in ci[ok]]
 
     def _birth(self, frame, box, prob):
         cfg = self.cfg
@@ -284,10 +300,11 @@ class _PolarModel:
                                   cfg.min_size_px)
         lik = det(frame, self.pf.windows())
         peak = det.peak
-        p = self._posterior(frame)
+        p = self._posterior(frame) if cfg.appearance_seen < 1.0 else None
         # the appearance counts only when the model sees something person-like somewhere in the cloud: a posterior
         # ~0 everywhere (a look the model does not know) would otherwise rank the particles by noise
-        app = self.appearance_term(frame) if p is not None and float(p.max()) >= cfg.appearance_seen else None
+        app = self.appearance_term(frame) if p is not None and cfg.appearance_seen < 1.0 \
+            and float(p.max()) >= cfg.appearance_seen else None
         if app is not None:
             lik = lik * app
             peak *= float(app.max())  # the trouble test then measures how well the cloud covers the detection
@@ -308,6 +325,12 @@ class _PolarModel:
         self.est = None
 
     def _posterior(self, frame):
+        app = self.mgr.appearance
+        if app is not None and (self.app is None or self.app[0] != frame):
+            # not scored up front (PolarTracker.observe skips it when only missed tracks use the appearance):
+            # score this track's particle windows now
+            v = app(frame, self.pf.windows())
+            self.app = (frame, None if v is None else np.asarray(v, dtype=float).reshape(-1))
         if self.app is None or self.app[0] != frame or self.app[1] is None:
             return None
         p = self.app[1]
@@ -348,8 +371,8 @@ class PolarTracker(_Manager):
         """Score every particle window of every track with the appearance term, in one call when it has ``batch``
         (one integral histogram per frame, one describe call)."""
         app = self.appearance
-        if app is None or not self.tracks:
-            return
+        if app is None or not self.tracks or self.cfg.appearance_seen >= 1.0:
+            return  # the appearance then only bridges misses: scored lazily, for the tracks that miss
         wins = [t.model.pf.windows() for t in self.tracks]
         if hasattr(app, "batch"):
             vals = app.batch(frame, wins)

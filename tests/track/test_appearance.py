@@ -146,7 +146,8 @@ def test_tracker_scores_all_tracks_in_one_call_and_follows_appearance_through_a_
     b = (lambda f: (3.5, 250.0))
     gap = set(range(20, 30))
     det = _dets([a, b], range(30), gap=gap)
-    cfg = TrackConfig(seed=1)
+    # appearance_seen < 1: every track is scored up front each frame, in one batch call
+    cfg = TrackConfig(seed=1, appearance_seen=0.01)
     errs = {}
     for use in (False, True):
         app = _FakeAppearance(a) if use else None
@@ -161,6 +162,38 @@ def test_tracker_scores_all_tracks_in_one_call_and_follows_appearance_through_a_
             assert len(app.calls) == 29  # every frame after the first (no track before frame 0's births)
             assert all(len(n) == 2 and min(n) >= cfg.n_min for _, n in app.calls)  # both tracks, one call
     assert errs[True] < 5.0 < errs[False]
+
+
+def test_default_appearance_scores_only_missed_tracks_and_bridges_the_gap():
+    from omnitrack.track.tracker import PolarTracker
+
+    # as above, with the default appearance_seen = 1: no up-front batch; only the track that misses is scored, lazily
+    a = (lambda f: (0.6 + 0.03 * f if f < 20 else 0.6 + 0.03 * 20 - 0.03 * (f - 20), 300.0))
+    b = (lambda f: (3.5, 250.0))
+    det = _dets([a, b], range(30), gap=set(range(20, 30)))
+    cfg = TrackConfig(seed=1)
+    assert cfg.appearance_seen == 1.0
+    app = _FakeAppearance(a)
+    scored = []
+    trk = PolarTracker(cfg, (400.0, 400.0), appearance=_Recorder(app, scored), rng=np.random.default_rng(3))
+    for f in range(30):
+        lo, hi = np.searchsorted(det["frame"], [f, f + 1])
+        trk.step(f, np.stack([det["theta"], det["dtheta"], det["r_in"], det["r_out"]], 1)[lo:hi], det["prob"][lo:hi])
+    assert sorted({f for f, _ in scored}) == list(range(20, 30))  # only the gap frames (both people missed) ...
+    assert len(scored) == 20  # ... once per track and frame
+    ta = min(trk.tracks, key=lambda t: abs(math.remainder(t.model.estimate()["theta"] - a(29)[0], 2 * math.pi)))
+    assert abs(math.remainder(ta.model.estimate()["theta"] - a(29)[0], 2 * math.pi)) * 300.0 < 5.0
+
+
+class _Recorder:
+    """Per-call appearance (no batch) delegating to a fake's batch; records (frame, n windows)."""
+
+    def __init__(self, fake, log):
+        self.fake, self.log = fake, log
+
+    def __call__(self, frame, windows):
+        self.log.append((frame, len(windows)))
+        return self.fake.batch(frame, [windows])[0]
 
 
 # --- the seam counter ----------------------------------------------------------------------------------------------
@@ -239,7 +272,7 @@ def test_stage_uses_the_appearance_unless_detections_only(tmp_path):
     side = {**header("omnitrack-detections-meta"), "centre": list(C), "n_frames": 12, "source": str(frames),
             "camera": str(cam), "model": str(DEFAULT_MODEL_DIR)}
     write_json(ws.detections_meta("clip"), side)
-    cfg = TrackConfig(birth_k=2)
+    cfg = TrackConfig(birth_k=2, appearance_seen=0.01)  # every frame scored up front
     stage.run(ws, cfg)
     meta = read_json(ws.tracks_meta("clip"), "omnitrack-tracks-meta")
     assert meta["observation"] == "detections+appearance"
