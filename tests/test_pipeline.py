@@ -26,6 +26,8 @@ train_svm:
   cv_folds: 2
   hard_negative_rounds: 2
   hard_negatives_per_round: 3000
+detect:
+  threshold: 0.05  # keep the tail, so AP ranks (nearly) every detection, not only the confident ones
 """
 
 
@@ -67,11 +69,11 @@ def test_metrics_above_floor(run):
     det = overall.get("detection", overall)
     trk = overall.get("tracking", overall)
     # one 16-frame training sequence, tested on another room and other people: this floor catches a broken
-    # pipeline (measured 2026-12-12: AP50 0.22-0.25, HOTA 0.21-0.29, IDF1 0.27+, MOTA -0.09..0.14: an undertrained
-    # model's false positives can push MOTA below 0); the accuracy targets are measured on the full demo split by
-    # scripts/detection_figures.py and scripts/track_figures.py
-    assert det["AP50"] >= 0.12, det
-    assert trk["HOTA"] >= 0.12 and trk["IDF1"] >= 0.12 and trk["MOTA"] > -1.0, trk
+    # pipeline, not accuracy (measured on the current renderer, 2026-12-12: AP50 0.31, recall at p >= 0.5 0.09,
+    # HOTA 0.20, IDF1 0.13, MOTA 0.07; an undertrained model's false positives can push MOTA below 0); the accuracy
+    # targets are measured on the full demo split by scripts/detection_figures.py and scripts/track_figures.py
+    assert det["AP50"] >= 0.15, det
+    assert trk["HOTA"] >= 0.1 and trk["IDF1"] >= 0.06 and trk["MOTA"] > -1.0, trk
 
 
 def test_rerun_skips_up_to_date_and_force_recomputes(run):

@@ -85,7 +85,7 @@ synth:
   sequences: 1
   frames: 20
   seed: 3
-  size: 320
+  size: 480
 extract_features:
   frame_step: 2
   negatives_per_frame: 30
