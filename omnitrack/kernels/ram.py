@@ -525,18 +525,25 @@ def bin_image_orientations_into(H, img, pix, pbin, cosp, sinp, fr, ft):
         x = p % w
         if x == 0 or x == w - 1:
             continue
-        gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
-        gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
-        if gxv == 0.0 and gyv == 0.0:
+        mag, beta = _pixel_gradient(flat, p, w, cosp[n], sinp[n], fr[n], ft[n])
+        if mag < 0.0:
             continue
-        c = cosp[n]
-        s = sinp[n]
-        gr = (gxv * c + gyv * s) * fr[n]
-        gt = (gyv * c - gxv * s) * ft[n]
-        mag = math.sqrt(gr * gr + gt * gt)
-        beta = unsigned_angle(gt, gr)
         _vote(H, pbin[n], beta * inv - 0.5, mag, k)
     return H
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _pixel_gradient(flat, p, w, c, s, fr, ft):
+    """Central-difference gradient of interior pixel ``p`` of the flattened image (row width ``w``) in the pixel's
+    own frame (radial, tangential; scaled by the lattice factors ``fr``, ``ft``) → ``(magnitude, unsigned
+    orientation)``; ``(-1, 0)`` when the gradient is exactly zero (the pixel votes nothing)."""
+    gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
+    gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
+    if gxv == 0.0 and gyv == 0.0:
+        return -1.0, 0.0
+    gr = (gxv * c + gyv * s) * fr
+    gt = (gyv * c - gxv * s) * ft
+    return math.sqrt(gr * gr + gt * gt), unsigned_angle(gt, gr)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
@@ -660,3 +667,51 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
                 for j in range(blen):
                     acc += W[br, ba, j] * G[br, m, j]
         out[n] = acc + b
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
+    """Gradients, binning and the polar integral histogram in one pass, with no fine histogram in memory:
+    ``S (nr + 1, na + 1, k)`` of :func:`integral` ∘ :func:`bin_image_orientations_into`, bit for bit.
+
+    ``pix`` are the lattice pixels **off the image border** (the border ones have zero gradient and vote nothing),
+    in fine-bin order; fine bin q owns ``pix[bstart[q]:bstart[q + 1]]`` (``bstart (nr·na + 1,)``). Each bin's
+    votes are summed in pixel order, as the two-pass kernels do, then the running sums of the integral are
+    updated."""
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    k = S.shape[2]
+    w = img.shape[1]
+    flat = img.ravel()
+    step = _PI / k
+    inv = 1.0 / step
+    acc = np.zeros(k, np.float64)
+    row = np.zeros(k, np.float64)
+    S[0, :, :] = 0.0
+    for i in range(nr):
+        for c in range(k):
+            row[c] = 0.0
+            S[i + 1, 0, c] = 0.0
+        for a in range(na):
+            q = i * na + a
+            for c in range(k):
+                acc[c] = 0.0
+            for n in range(bstart[q], bstart[q + 1]):
+                p = pix[n]
+                mag, beta = _pixel_gradient(flat, p, w, cosp[n], sinp[n], fr[n], ft[n])
+                if mag < 0.0:
+                    continue
+                pos = beta * inv - 0.5
+                b0 = int(math.floor(pos))
+                f = pos - b0
+                b1 = b0 + 1
+                if b0 < 0:
+                    b0 += k
+                if b1 >= k:
+                    b1 -= k
+                acc[b0] += mag * (1.0 - f)
+                acc[b1] += mag * f
+            for c in range(k):
+                row[c] += acc[c]
+                S[i + 1, a + 1, c] = S[i, a + 1, c] + row[c]
+    return S

@@ -338,6 +338,30 @@ def test_fused_binning_equals_gradients_then_binning(case, dtype):
     assert got.sum() > 0
 
 
+@pytest.mark.parametrize("case", ["plain", "image_borders", "mirror_centre"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_one_pass_integral_equals_binning_then_integral_bit_for_bit(case, dtype):
+    """The extractor's one-pass kernel (border pixels dropped, no fine histogram) gives the two-pass integral
+    exactly, and the extractor's integral is that kernel's."""
+    ikw, lkw, _ = EDGE_CASES[case]
+    img = donut_image(dtype=dtype, **ikw)
+    lat = lattice(**lkw)
+    rng = np.random.default_rng(1)
+    fr, ft = rng.uniform(0.5, 2.0, (2, len(lat.pix))).astype(np.float32)
+    H = np.empty((lat.nbins, 9))
+    K.bin_image_orientations_into(H, img, lat.pix, lat.pbin, lat.cosp, lat.sinp, fr, ft)
+    want = K.integral(H, lat.nr, lat.na)
+    h, w = img.shape
+    y, x = np.divmod(lat.pix, w)
+    inner = (x > 0) & (x < w - 1) & (y > 0) & (y < h - 1)
+    start = np.searchsorted(lat.pbin[inner], np.arange(lat.nbins + 1))
+    got = np.full_like(want, np.nan)
+    K.integral_image_orientations_into(got, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
+                                       fr[inner], ft[inner])
+    np.testing.assert_array_equal(got, want)
+    assert want[-1, -1].sum() > 0
+
+
 def test_lattice_pixels_are_visited_in_bin_order():
     lat = lattice()
     assert np.all(np.diff(lat.pbin) >= 0)
