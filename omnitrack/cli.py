@@ -260,7 +260,8 @@ def synth(obj: _Ctx, out, preset, seed, boards, split, camera, preview, jobs):
 Examples:
   omnitrack calibrate boards/ --pattern 9x6 --square 25 --model auto
   omnitrack calibrate --corners calibration/corners.json --model mei
-  omnitrack calibrate --model annulus thermal_clip.mp4      # mirror rim + blind disc only, no board""")
+  omnitrack calibrate --model annulus thermal_clip.mp4      # mirror rim + blind disc only, no board
+  omnitrack calibrate --model annulus frames/ --annotations gt.json   # + the rig's person size from annotations""")
 @click.argument("images", required=False, type=click.Path(path_type=Path))
 @click.option("--pattern", default=None, help="Inner corners COLSxROWS, e.g. 9x6.")
 @click.option("--square", type=float, default=None, help="Square size (unit of the extrinsics, e.g. mm).")
@@ -270,8 +271,14 @@ Examples:
               help="Calibrate from an omnitrack-corners JSON instead of images.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Where to write camera.yaml [default: <workspace>/camera.yaml].")
+@click.option("--annotations", type=click.Path(path_type=Path), default=None,
+              help="--model annulus: ground truth of some frames (omnitrack annotations, CEPDOF JSON, MOT gt.txt) "
+                   "to fit the rig's person size [default: a generic equidistant-lens prior].")
+@click.option("--fov", type=float, default=None,
+              help="--model annulus without --annotations: field of view across the rim, degrees "
+                   "[default: calibrate.annulus_fov_deg].")
 @click.pass_obj
-def calibrate(obj: _Ctx, images, pattern, square, model, corners, output):
+def calibrate(obj: _Ctx, images, pattern, square, model, corners, output, annotations, fov):
     """Calibrate a rig from checkerboard images (Mei / Scaramuzza), or find its mirror rim (annulus)."""
 
     def go(ws, cfg, mod):
@@ -282,10 +289,16 @@ def calibrate(obj: _Ctx, images, pattern, square, model, corners, output):
             _require_exists(images, "input")
         if corners is not None:
             _require_exists(corners, "corners file")
+        if annotations is not None:
+            _require_exists(annotations, "annotations")
         pat = _parse_pattern(pattern)
-        cfg = _with_cfg(cfg, "calibrate", model=model, pattern=pat, square=square)
+        cfg = _with_cfg(cfg, "calibrate", model=model, pattern=pat, square=square, annulus_fov_deg=fov)
+        if (annotations is not None or fov is not None) and cfg.calibrate.model != "annulus":
+            raise UsageError("--annotations and --fov belong to --model annulus (a board calibration has a ray "
+                             "model, so the person size comes from it)")
         _write_resolved(ws, cfg)
-        path = mod.run(ws, cfg.calibrate, images=images, corners=corners, output=output, progress=obj.progress)
+        path = mod.run(ws, cfg.calibrate, images=images, corners=corners, output=output, progress=obj.progress,
+                       annotations=annotations)
         click.echo(f"camera written to {path}")
 
     _run_stage(obj, "calibrate", go)

@@ -28,6 +28,7 @@ class CalibrateConfig:
     degrees: tuple[int, ...] = (3, 4, 5)  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
     cv_folds: int = 3  # folds (over views) of the Scaramuzza degree selection
     heldout_folds: int = 5  # folds over views of --model auto's held-out comparison; 0 = leave-one-view-out
+    annulus_fov_deg: float = 180.0  # --model annulus without --annotations: full field of view across the rim of the equidistant lens whose person size is the prior
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -47,6 +48,9 @@ class CalibrateConfig:
         if self.robust_scale_px <= 0 or self.outlier_sigmas <= 0 or self.outlier_min_px < 0:
             raise ConfigError("config keys 'calibrate.robust_scale_px' / 'outlier_sigmas' must be > 0 and "
                               "'outlier_min_px' >= 0")
+        if not 20.0 <= self.annulus_fov_deg <= 340.0:
+            raise ConfigError(f"config key 'calibrate.annulus_fov_deg': {self.annulus_fov_deg} must be 20..340 "
+                              f"degrees (e.g. 180 for an overhead fisheye)")
         if self.height_m <= 0:
             raise ConfigError(f"config key 'calibrate.height_m': {self.height_m} must be > 0 metres")
 

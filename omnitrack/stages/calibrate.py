@@ -16,8 +16,35 @@ def _camera_path(ws: Workspace, output) -> Path:
     return Path(output) if output is not None else ws.camera
 
 
-def run(ws: Workspace, cfg, images=None, corners=None, output=None, progress: bool = True) -> Path:
-    """Calibrate; ``cfg`` is the ``calibrate`` config section. Returns the camera.yaml path."""
+def annulus_size_boxes(path, centre) -> "np.ndarray":
+    """Polar person boxes (N, 4) about ``centre`` from a ground-truth file or folder ``read_ground_truth`` reads
+    (omnitrack annotations, CEPDOF/COCO rotated boxes, MOT gt.txt): rotated and axis-aligned boxes become the
+    smallest sector about the centre that holds them; boxes over the centre (no defined width) are left out."""
+    import numpy as np
+
+    from ..geometry import TWO_PI, rotated_to_polar
+    from ..io.external import read_ground_truth
+
+    out = []
+    for seq in read_ground_truth(path).values():
+        b = seq.boxes[~seq.ignore] if len(seq.boxes) else seq.boxes
+        if seq.kind == "rotated":
+            b = rotated_to_polar(b, centre)
+        elif seq.kind == "aabb":
+            b = rotated_to_polar(np.column_stack([b[:, 0] + 0.5 * b[:, 2], b[:, 1] + 0.5 * b[:, 3], b[:, 2],
+                                                  b[:, 3], np.zeros(len(b))]), centre)
+        out.append(b[b[:, 1] < TWO_PI - 1e-9])
+    boxes = np.concatenate(out) if out else np.zeros((0, 4))
+    if len(boxes) < 3:
+        raise InputDataError(f"{path}: {len(boxes)} usable person boxes; the person-size fit needs at least 3 "
+                             f"annotated people (not over the image centre)")
+    return boxes
+
+
+def run(ws: Workspace, cfg, images=None, corners=None, output=None, progress: bool = True,
+        annotations=None) -> Path:
+    """Calibrate; ``cfg`` is the ``calibrate`` config section. Returns the camera.yaml path. ``annotations``
+    (annulus mode): ground truth of some frames of the rig, to fit its person size instead of the generic prior."""
     from ..camera.calibrate import calibrate_corners, corners as C, report as R
 
     out = _camera_path(ws, output)
@@ -28,14 +55,24 @@ def run(ws: Workspace, cfg, images=None, corners=None, output=None, progress: bo
         from ..camera.calibrate import rim
 
         cam, det = rim.annulus_camera(images, mount=cfg.mount, height_m=cfg.height_m)
+        if annotations is not None:
+            cam = cam.fit_person_size(annulus_size_boxes(annotations, cam.centre))
+            log.info("person size fitted on %d annotated boxes of %s", cam.size_fit["n_boxes"], annotations)
+        else:
+            cam = cam.with_size_prior(cfg.annulus_fov_deg, cfg.height_m)
+            log.warning("person size: the generic %s (give --annotations FILE with a few annotated frames to fit "
+                        "the rig's own)", cam.size_fit["source"])
         cam.save(out)
         cal_dir.mkdir(parents=True, exist_ok=True)
         R.save_report(cal_dir / "report.json", {**R.header(R.FORMAT), "source": str(images), "model": "annulus",
                                                 "centre": list(det["centre"]), "annulus": [det["r_min"], det["r_max"]],
                                                 "rim_inlier_fraction": det["rim_inlier_fraction"],
-                                                "disc_inlier_fraction": det["disc_inlier_fraction"]})
+                                                "disc_inlier_fraction": det["disc_inlier_fraction"],
+                                                "size_fit_source": cam.size_fit["source"],
+                                                "size_fit_boxes": int(cam.size_fit["n_boxes"])})
         log.info("annulus camera: centre (%.1f, %.1f), r %.1f..%.1f px", *det["centre"], det["r_min"], det["r_max"])
-        ws.manifest().record("calibrate", "camera", digest_path(images), output=str(out))
+        key = digest_path(images) + (digest_path(annotations) if annotations is not None else "")
+        ws.manifest().record("calibrate", "camera", key, output=str(out))
         return out
 
     image_paths: dict[str, Path] = {}
