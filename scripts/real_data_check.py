@@ -116,6 +116,20 @@ def annulus_camera(img, centre, fit_boxes_rel, r_max):
     return cam.fit_person_size(b[usable_for_size(b, r_max)])
 
 
+def _rim_camera(img, height_m):
+    """The annulus camera ``omnitrack calibrate --model annulus`` finds for one frame (via a temporary file)."""
+    import tempfile
+
+    import cv2
+
+    from omnitrack.camera.calibrate import rim
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "frame.png"
+        cv2.imwrite(str(path), img)
+        return rim.annulus_camera(path, mount="ceiling", height_m=height_m)
+
+
 def usable_for_size(polar, r_max, max_dtheta: float = 1.0, min_r_in: float = 0.05):
     """Boxes whose polar form describes a person's size: people over or next to the centre turn into wide rings
     (dtheta up to 2π, r_in ≈ 0) that would drag the radial size polynomials; they are kept for scoring only."""
@@ -241,6 +255,20 @@ def check_fisheye(det, threshold, lunch2_gt=None, out: Path | None = None, verbo
         if out is not None:
             overlay(out / f"{name}_halves.png", img, pol, np.concatenate(allb), np.concatenate(allp), centre,
                     threshold)
+        # a new user's first run: no annotations at all — our own rim detection (calibrate --model annulus) and the
+        # generic equidistant-lens person-size prior (calibrate.annulus_fov_deg, calibrate.height_m)
+        from omnitrack.config.calibrate import CalibrateConfig
+
+        cc = CalibrateConfig()
+        cam0, _ = _rim_camera(img, cc.height_m)
+        cam = cam0.with_size_prior(cc.annulus_fov_deg, cc.height_m)
+        boxes, f, p, secs = run_detector(det, cam, g, threshold)
+        r = score(gt, boxes, f, p, centre, threshold)
+        r.update(fit_on=f"none ({cam.size_fit['source']}; rim centre {np.round(cam.centre, 1).tolist()}, "
+                        f"r_max {cam.annulus[1]:.0f})", r_max=float(cam.annulus[1]), seconds=secs)
+        protocols["prior"] = r
+        if out is not None:
+            overlay(out / f"{name}_prior.png", img, pol, boxes, p, centre, threshold)
         results[name] = protocols
         if verbose:
             for proto, r in protocols.items():
