@@ -70,6 +70,25 @@ class TrackConfig:
     fill_gaps: bool = True               # output missed frames (interpolated) once re-associated; else coast online
     size_smoothing: float = 0.4          # EMA weight of a new detection's polar box size
     min_size_px: float = 4.0             # floor of the person width / length, pixels
+    # --- offline refinement (polar-pf; omnitrack.track.offline) ---------------------------------------------------
+    extend_tracks: bool = True           # extend every track backwards from its first frame through detections
+    extend_forward: bool = True          # ... and forwards from its last frame
+    extend_min_prob: float = 0.2         # lowest detection prob an extension takes (never starts a track)
+    extend_misses: int = 8               # an extension stops after this many frames in a row without a detection
+    extend_velocity_rows: int = 5        # rows of the track's end used for the extension's velocity
+    extend_velocity_smoothing: float = 0.3  # EMA weight of a newly associated detection's velocity
+    seed_min_hits: int = 10              # offline births: an unexplained high-score detection grown both ways through
+                                         # detections >= extend_min_prob becomes a track with this many (0 = off)
+    seed_mean_prob: float = 0.45         # ... and a mean detection prob of at least this
+    resolve_crossings: bool = True       # undo identity swaps where two tracks come close, by motion consistency
+    cross_close: float = 0.6             # tracks closer than this (person sizes) are ambiguous
+    cross_rows: int = 5                  # rows each side of an ambiguous interval giving position and velocity
+    cross_max_len: int = 8               # longer close intervals are left alone (extrapolation too uncertain)
+    cross_margin: float = 0.5            # swap only when the swapped links are cheaper by this (person sizes)
+    merge_fragments: bool = True         # join a track that ends to one starting shortly after with compatible motion
+    merge_gap: int = 30                  # largest gap (frames) between the fragments
+    merge_overlap: int = 2               # largest overlap (frames) between the fragments
+    merge_gate: float = 1.0              # both predictions within this many person sizes (+ gate_growth per gap frame)
     # --- kalman-xy baseline ---------------------------------------------------------------------------------------
     iou_threshold: float = 0.2           # minimum axis-aligned IoU for a kalman-xy association
     kalman_q: float = 0.05               # process noise, fraction of the box size per frame
@@ -96,7 +115,7 @@ class TrackConfig:
                 bad(k, getattr(self, k), "a value > 0")
         for k in ("min_prob", "birth_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
                   "iou_threshold", "mix_cv", "mix_rw", "mix_stop", "appearance_min",
-                  "appearance_seen"):
+                  "appearance_seen", "extend_min_prob", "extend_velocity_smoothing", "seed_mean_prob"):
             if not 0 <= getattr(self, k) <= 1:
                 bad(k, getattr(self, k), "a value in [0, 1]")
         if abs(self.mix_cv + self.mix_rw + self.mix_stop - 1.0) > 1e-6:
@@ -106,7 +125,15 @@ class TrackConfig:
         for k in ("birth_k", "death_m"):
             if getattr(self, k) < 1:
                 bad(k, getattr(self, k), "an integer >= 1")
-        for k in ("birth_misses", "reid_window"):
+        for k in ("merge_gate", "cross_close"):
+            if not getattr(self, k) > 0:
+                bad(k, getattr(self, k), "a value > 0")
+        if self.cross_margin < 0:
+            bad("cross_margin", self.cross_margin, "a value >= 0")
+        for k in ("extend_misses", "extend_velocity_rows", "merge_gap", "cross_rows", "cross_max_len"):
+            if getattr(self, k) < 1:
+                bad(k, getattr(self, k), "an integer >= 1")
+        for k in ("birth_misses", "reid_window", "merge_overlap", "seed_min_hits"):
             if getattr(self, k) < 0:
                 bad(k, getattr(self, k), "an integer >= 0")
 

@@ -11,6 +11,7 @@ between, else dropped); a confirmed track missing ``death_m`` frames in a row be
 Output (offline, a batch stage sees the whole sequence): with ``emit_tentative`` a confirmed track also reports the
 frames it spent tentative; with ``fill_gaps`` its missed frames are reported once it is re-associated, interpolated
 in polar coordinates between the boxes on both sides (without it, predictions are output while misses < death_m).
+The polar tracker then refines the whole table offline (:mod:`omnitrack.track.offline`); kalman-xy does not.
 """
 
 from __future__ import annotations
@@ -366,6 +367,24 @@ class PolarTracker(_Manager):
 
     def new_model(self, box, prob, frame):
         return _PolarModel(self, box, prob, frame)
+
+    def run(self, detections: np.ndarray, frames=None) -> np.ndarray:
+        """The forward pass (:meth:`_Manager.run`), then the offline refinement of :mod:`omnitrack.track.offline`
+        when enabled: backward / forward extension through low-score detections (``extend_*``), offline births of
+        intermittently scored people (``seed_*``), crossing swaps undone (``cross_*``), fragments merged
+        (``merge_*``)."""
+        if frames is not None and not isinstance(frames, range):
+            frames = list(frames)  # iterated twice
+        tab = super().run(detections, frames)
+        cfg = self.cfg
+        if cfg.extend_tracks or cfg.merge_fragments or cfg.resolve_crossings or cfg.seed_min_hits > 0:
+            from .offline import refine
+
+            det = np.asarray(detections)
+            det = det[det["prob"] >= min(cfg.min_prob, cfg.extend_min_prob)] if len(det) else det
+            n = (max(frames) + 1) if frames is not None and len(frames) else None
+            tab = refine(tab, det, cfg, self.centre, n)
+        return tab
 
     def observe(self, frame: int) -> None:
         """Score every particle window of every track with the appearance term, in one call when it has ``batch``

@@ -38,7 +38,8 @@ def test_low_score_detections_continue_a_confirmed_track(tracker):
     tr = track_sequence(det, cfg, CENTRE, frames=range(40), rng=np.random.default_rng(0))
     assert set(np.unique(tr["track_id"])) == {1}
     assert sorted(tr["frame"]) == list(range(40))
-    off = dataclasses.replace(cfg, min_prob=0.5)
+    # single stage, and no offline extension / merging (which would recover the frames: tests/track/test_offline.py)
+    off = dataclasses.replace(cfg, min_prob=0.5, extend_tracks=False, merge_fragments=False)
     tr2 = track_sequence(det, off, CENTRE, frames=range(40), rng=np.random.default_rng(0))
     assert not set(range(10, 30)) <= set(tr2["frame"].tolist())  # single-stage: the low-score frames are lost
     assert len(np.unique(tr2["track_id"])) == 2

@@ -92,8 +92,8 @@ def test_birth_needs_k_detections_and_false_positives_die():
     tr = track_sequence(make_dets([person, fp], frames), cfg, CENTRE, frames=frames)
     assert set(tr["track_id"]) == {1}
     assert tr["frame"].min() == 10  # tentative frames reported once confirmed (emit_tentative)
-    tr2 = track_sequence(make_dets([person, fp], frames), dataclasses.replace(cfg, emit_tentative=False), CENTRE,
-                         frames=frames)
+    no_ext = dataclasses.replace(cfg, emit_tentative=False, extend_tracks=False)
+    tr2 = track_sequence(make_dets([person, fp], frames), no_ext, CENTRE, frames=frames)
     assert tr2["frame"].min() == 12
 
 
