@@ -45,6 +45,7 @@ calibrate:  # Camera calibration from checkerboards, or mirror-rim detection for
   degrees: [3, 4, 5]  # candidate Scaramuzza polynomial degrees, chosen by cross-validation over views
   cv_folds: 3  # folds (over views) of the Scaramuzza degree selection
   heldout_folds: 5  # folds over views of --model auto's held-out comparison; 0 = leave-one-view-out
+  annulus_fov_deg: 180.0  # --model annulus without --annotations: full field of view across the rim of the equidistant lens whose person size is the prior
 
 extract_features:  # Positive and negative training windows and the descriptor computed on them.
   descriptor: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (the panorama + OpenCV HOG baseline)
@@ -65,6 +66,9 @@ extract_features:  # Positive and negative training windows and the descriptor c
   person_width_m: 0.5  # shoulder width of that adult, metres
   min_person_px: 24.0  # people shorter than this (radially, pixels) are not searched for
   width_jitter: 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
+  colour_gradients: true  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
+  min_person_visible: 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
+  size_correction: radial  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
   name: ''  # models/<name>/; empty = the features name
@@ -142,6 +146,23 @@ track:
   fill_gaps: true  # output missed frames (interpolated) once re-associated; else coast online
   size_smoothing: 0.4  # EMA weight of a new detection's polar box size
   min_size_px: 4.0  # floor of the person width / length, pixels
+  extend_tracks: true  # extend every track backwards from its first frame through detections
+  extend_forward: true  # ... and forwards from its last frame
+  extend_min_prob: 0.2  # lowest detection prob an extension takes (never starts a track)
+  extend_misses: 8  # an extension stops after this many frames in a row without a detection
+  extend_velocity_rows: 5  # rows of the track's end used for the extension's velocity
+  extend_velocity_smoothing: 0.3  # EMA weight of a newly associated detection's velocity
+  seed_min_hits: 10  # offline births: an unexplained high-score detection grown both ways through
+  seed_mean_prob: 0.45  # ... and a mean detection prob of at least this
+  resolve_crossings: true  # undo identity swaps where two tracks come close, by motion consistency
+  cross_close: 0.6  # tracks closer than this (person sizes) are ambiguous
+  cross_rows: 5  # rows each side of an ambiguous interval giving position and velocity
+  cross_max_len: 8  # longer close intervals are left alone (extrapolation too uncertain)
+  cross_margin: 0.5  # swap only when the swapped links are cheaper by this (person sizes)
+  merge_fragments: true  # join a track that ends to one starting shortly after with compatible motion
+  merge_gap: 30  # largest gap (frames) between the fragments
+  merge_overlap: 2  # largest overlap (frames) between the fragments
+  merge_gate: 1.0  # both predictions within this many person sizes (+ gate_growth per gap frame)
   iou_threshold: 0.2  # minimum axis-aligned IoU for a kalman-xy association
   kalman_q: 0.05  # process noise, fraction of the box size per frame
   kalman_r: 0.1  # measurement noise, fraction of the box size

@@ -15,6 +15,12 @@ two tangent generators, seen from the axis at ``±asin(w / 2D)`` about φ (a fla
 thesis's ``2·atan(w / 2D)``), measured as image polar angles of their projections.
 
 Ceiling mount: feet at ``r_in``, head at ``r_out`` (head outward). Floor mount: head at ``r_in`` (inward).
+
+Partly visible people (:func:`person_visible_box`, ``NeighbourhoodMap(min_visible=...)``): a person whose feet or head
+lie beyond the annulus (a low upward-looking rig sees people's legs leave the field of view; a ceiling rig sees heads
+cross the rim) is described by the part of its box inside the annulus — its radial extent clipped to
+``[r_min, r_max]``, its angular width that of the imaged heights — provided at least ``min_visible`` of its height is
+imaged inside the annulus.
 """
 
 from __future__ import annotations
@@ -96,6 +102,71 @@ def person_polar_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGH
             np.where(good, r_out, nan))
 
 
+def person_visible_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGHT_M,
+                       person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
+                       azimuth: float = 0.0, n_z: int = 33):
+    """Annulus-clipped polar extent of a standing person at horizontal distance(s) ``D`` (m):
+    ``(theta, dtheta, r_in, r_out, visible)``. ``visible`` is the fraction of the person's height (``n_z`` samples
+    from feet to head) imaged inside the camera's annulus by the near or the far generator; ``r_in``/``r_out`` are
+    the person's radial extremes clipped to the annulus (a point the model cannot image lies beyond the rim, the
+    only place an axially symmetric model stops imaging); ``dtheta`` is the angular width of the tangent generators
+    at the visible heights. NaN (visible 0) where no part is inside the annulus or ``D <= person_width / 2``."""
+    if not cam.is_parametric:
+        raise ArtefactError(f"camera model {cam.model!r} has no ray model; person_visible_box needs a mei or "
+                            f"scaramuzza camera")
+    Hc = _camera_height(cam, height_m)
+    mount = mount or cam.mount
+    r_min, r_max = (float(v) for v in cam.annulus)
+    D = np.atleast_1d(np.asarray(D, dtype=np.float64))
+    n = D.size
+    hw = 0.5 * person_width
+    with np.errstate(invalid="ignore"):
+        ok = D > hw
+    Dn = np.where(ok, D, 2 * hw + 1.0)
+    z = np.linspace(0.0, person_height, int(n_z))
+    # near and far generators at every sampled height: (n, 2, n_z)
+    rho = np.stack([Dn - hw, Dn + hw], axis=1)[:, :, None] * np.ones(len(z))
+    zz = np.broadcast_to(z, rho.shape)
+    _, r = cam.to_polar(cam.project(world_to_camera(rho, azimuth, zz, Hc, mount)))
+    r = r.reshape(n, 2, len(z))
+    with np.errstate(invalid="ignore"):
+        inside = np.isfinite(r) & (r >= r_min) & (r <= r_max)
+    vis_z = inside.any(axis=1)  # (n, n_z)
+    visible = vis_z.mean(axis=1)
+    r_inf = np.where(np.isfinite(r), r, np.inf)  # not imaged = beyond the rim
+    r_in = np.clip(r_inf.min(axis=(1, 2)), r_min, r_max)
+    r_out = np.clip(r_inf.max(axis=(1, 2)), r_min, r_max)
+    # angular width: tangent generators at the visible heights
+    half = np.arcsin(np.clip(hw / Dn, -1.0, 1.0))
+    t = np.sqrt(np.maximum(Dn * Dn - hw * hw, 0.0))
+    az = azimuth + np.stack([-half, half], axis=1)[:, :, None] * np.ones(len(z))
+    tp = world_to_camera(np.broadcast_to(t[:, None, None], az.shape), az, np.broadcast_to(z, az.shape), Hc, mount)
+    pt = cam.project(tp)
+    th_t, r_t = cam.to_polar(pt)
+    th_t, r_t = th_t.reshape(n, 2, len(z)), r_t.reshape(n, 2, len(z))
+    ax_pts = world_to_camera(np.broadcast_to(Dn[:, None], (n, len(z))), azimuth, np.broadcast_to(z, (n, len(z))),
+                             Hc, mount)
+    th_ax, _ = cam.to_polar(cam.project(ax_pts))
+    th_ax = th_ax.reshape(n, len(z))
+    with np.errstate(invalid="ignore"):
+        t_ok = np.isfinite(r_t) & (r_t >= r_min) & (r_t <= r_max) & vis_z[:, None, :]
+    # the axis direction at the first visible height (all heights share it for an axially symmetric model)
+    k = np.argmax(vis_z & np.isfinite(th_ax), axis=1)
+    th0 = th_ax[np.arange(n), k]
+    d = angle_diff(th_t, th0[:, None, None])
+    d = np.where(t_ok, d, np.nan)
+    good = ok & (visible > 0) & t_ok.any(axis=(1, 2)) & np.isfinite(th0)
+    dd = np.where(good[:, None, None], d, 0.0)  # a good row has a finite entry: no all-NaN reductions
+    lo = np.nanmin(dd, axis=(1, 2))
+    hi = np.nanmax(dd, axis=(1, 2))
+    theta = wrap_angle(th0 + 0.5 * (lo + hi))
+    dtheta = hi - lo
+    good &= dtheta > 0
+    nan = np.nan
+    return (np.where(good, theta, nan), np.where(good, dtheta, nan), np.where(good, r_in, nan),
+            np.where(good, r_out, nan), np.where(good, visible, 0.0))
+
+
 def stretch(cam: CameraModel, r, theta=None):
     """``(J_rad, J_tan)`` in px/rad at image radius ``r``: radial pixels per radian of ray angle from the axis
     (dr/dα) and pixels per radian of azimuth. Without ``theta`` the model's axially symmetric profile is used
@@ -134,12 +205,20 @@ class NeighbourhoodMap:
     in r0. Only the longest run of D over which r0 is strictly monotone is kept (always all of it for a ceiling
     mount; for a floor mount people converge on the horizon circle as D grows and the near end is kept).
     Annulus cameras: their fitted ``size_fit`` polynomials.
+
+    ``min_visible`` (parametric cameras): tabulate the annulus-clipped box of people with at least that fraction of
+    their height imaged inside the annulus (:func:`person_visible_box`) instead of the whole person's box; every
+    tabulated box then lies inside the annulus. None: the whole person, as before.
     """
 
     def __init__(self, cam: CameraModel, person_height: float = PERSON_HEIGHT_M,
                  person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
-                 n: int = 512, n_azimuths: int = 8, d_max: float | None = None):
+                 n: int = 512, n_azimuths: int = 8, d_max: float | None = None, min_visible: float | None = None):
         self.cam = cam
+        self.min_visible = None if min_visible is None else float(min_visible)
+        if self.min_visible is not None and not 0.0 < self.min_visible <= 1.0:
+            raise ArtefactError(f"min_visible = {min_visible!r} must be in (0, 1] (share of a person's height "
+                                f"inside the annulus); give e.g. 0.5")
         self.person_height = float(person_height)
         self.person_width = float(person_width)
         self.mount = mount or cam.mount
@@ -156,9 +235,16 @@ class NeighbourhoodMap:
         D = np.geomspace(hw * 1.02 + 1e-3, d_max, int(n))
         boxes = []
         for az in np.linspace(0.0, 2 * np.pi, int(n_azimuths), endpoint=False):
-            _, dth, rin, rout = person_polar_box(cam, D, person_height=self.person_height,
-                                                 person_width=self.person_width, height_m=self.height_m,
-                                                 mount=self.mount, azimuth=az)
+            if self.min_visible is None:
+                _, dth, rin, rout = person_polar_box(cam, D, person_height=self.person_height,
+                                                     person_width=self.person_width, height_m=self.height_m,
+                                                     mount=self.mount, azimuth=az)
+            else:
+                _, dth, rin, rout, vis = person_visible_box(cam, D, person_height=self.person_height,
+                                                            person_width=self.person_width, height_m=self.height_m,
+                                                            mount=self.mount, azimuth=az)
+                bad = vis < self.min_visible - 1e-9
+                rin, rout, dth = (np.where(bad, np.nan, v) for v in (rin, rout, dth))
             boxes.append(np.stack([rin, rout, dth], axis=1))
         b = np.mean(np.stack(boxes), axis=0)  # NaN anywhere → NaN
         r0 = 0.5 * (b[:, 0] + b[:, 1])

@@ -33,6 +33,9 @@ class FeaturesConfig:
     person_width_m: float = 0.5  # shoulder width of that adult, metres
     min_person_px: float = 24.0  # people shorter than this (radially, pixels) are not searched for
     width_jitter: float = 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
+    colour_gradients: bool = True  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
+    min_person_visible: float = 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
+    size_correction: str = "radial"  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
     def __post_init__(self):
         if self.descriptor not in DESCRIPTORS:
@@ -49,6 +52,12 @@ class FeaturesConfig:
         if not (0.5 <= self.person_height_m <= 2.5 and 0.1 <= self.person_width_m <= 1.5):
             raise ConfigError(f"config keys 'extract_features.person_height_m/person_width_m': "
                               f"{self.person_height_m}/{self.person_width_m} m are not a person's size")
+        if not 0.0 <= self.min_person_visible <= 1.0:
+            raise ConfigError(f"config key 'extract_features.min_person_visible': {self.min_person_visible} not in "
+                              f"[0, 1]; give e.g. 0.25 (0 = whole people only)")
+        if self.size_correction not in ("radial", "global", "off"):
+            raise ConfigError(f"config key 'extract_features.size_correction': {self.size_correction!r} is not one "
+                              f"of radial, global, off")
         if self.frame_step < 1:
             raise ConfigError(f"config key 'extract_features.frame_step': {self.frame_step} must be >= 1")
 

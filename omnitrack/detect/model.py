@@ -110,11 +110,13 @@ def build(det: Detector, cam, dcfg, pending: dict | None = None, *, scan: dict |
 
     sc = {**scan_settings(dcfg), **(scan or {})}
     fs = DescriptorSpec.from_dict(det.spec_doc["feature_spec"])
+    from ..features.sampling import correction_of, min_visible_of
+
     sp = size_params(det)
-    sizes = SizeModel.from_camera(cam, sp["person_height_m"], sp["person_width_m"], sp["min_person_px"])
-    corr = (det.spec_doc.get("params") or {}).get("box_correction")
-    if corr:
-        sizes = sizes.scaled(corr["height"], corr["dtheta"])
+    params = det.spec_doc.get("params") or {}
+    sizes = SizeModel.from_camera(cam, sp["person_height_m"], sp["person_width_m"], sp["min_person_px"],
+                                  min_visible=min_visible_of(params))
+    sizes = sizes.corrected(correction_of(params), cam)
     ex = make_extractor(fs, cam, sizes, dcfg.scale_steps, dcfg.scale_step)
     if fs.descriptor == "unwrap-hog":
         from ..features.unwrap import UnwrapDetector

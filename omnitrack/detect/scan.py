@@ -187,6 +187,11 @@ class RamDetector:
         # the person box a window stands for is the window without its context margin: the scale search fits the
         # window to the person, so its box follows the person better than the model-given size would
         self.boxes = sp.person_of(extractor.lattice.boxes(self.windows))
+        ann = getattr(extractor.sizes, "annulus", None)
+        if ann is not None:  # partly visible people: the detections are the parts inside the annulus
+            from ..features.sizes import clip_boxes
+
+            self.boxes = clip_boxes(self.boxes, ann)
         self.threshold = float(threshold)
         self.nms_iou = float(nms_iou)
         self.refine_iou = float(refine_iou)
@@ -211,11 +216,11 @@ class RamDetector:
             cas = (model.meta or {}).get("cascade") if cascade else None
             self._stage1 = np.asarray(cas["block_rows"] if cas else [], np.int64)
             self._t1 = np.float32(cas["t1"] if cas else -np.inf)
-            self._slices = []
-            for r in range(len(self.rows)):
-                idx = np.nonzero(self.row_of == r)[0]
-                starts = (self.windows[idx, 2] // extractor.lattice.na).astype(np.int64)
-                self._slices.append((idx, starts))
+            # the windows of row r are the slice offsets[r]:offsets[r + 1] (scan_rows lists them row by row)
+            if np.any(np.diff(self.row_of) < 0):
+                raise ValueError("scan windows are not grouped by row")
+            self._offsets = np.searchsorted(self.row_of, np.arange(len(self.rows) + 1)).astype(np.int64)
+            self._starts = (self.windows[:, 2] // extractor.lattice.na).astype(np.int64)
 
     @property
     def n_windows(self) -> int:
@@ -229,12 +234,11 @@ class RamDetector:
         t0 = time.perf_counter()
         if self.ex.fast_scan:
             flip = bool(self.ex.flip_r)
-            for (i0, i1, ncols, _), (idx, starts) in zip(self.rows, self._slices):
-                buf = np.empty(len(starts), np.float32)
-                K.scan_row(S, int(i0), int(i1), int(ncols), sp.cells_radial, sp.cells_angular, sp.block,
-                           sp.block_stride, sp.clip, 1e-3, flip, True, self._W, self._b, starts, buf,
-                           self._stage1, self._t1)
-                out[idx] = buf
+            for r in range(len(self.rows)):
+                o0, o1 = self._offsets[r], self._offsets[r + 1]
+                K.scan_row(S, int(self.rows[r, 0]), int(self.rows[r, 1]), int(self.rows[r, 2]), sp.cells_radial,
+                           sp.cells_angular, sp.block, sp.block_stride, sp.clip, 1e-3, flip, True, self._W,
+                           self._b, self._starts[o0:o1], out[o0:o1], self._stage1, self._t1)
             if timings is not None:  # cell look-ups, block normalisation and dot products are one fused loop
                 timings["lookups+svm"] = timings.get("lookups+svm", 0.0) + time.perf_counter() - t0
         else:

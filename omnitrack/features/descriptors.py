@@ -55,6 +55,7 @@ class DescriptorSpec:
     block_stride: int = 0
     clip: float = 0.2
     sphere: bool = False
+    colour: bool = False  # HOG-type: each pixel's gradient from its colour channel with the largest one
 
     @classmethod
     def make(cls, descriptor: str, **kw) -> "DescriptorSpec":
@@ -76,8 +77,9 @@ class DescriptorSpec:
 
     @classmethod
     def from_dict(cls, d) -> "DescriptorSpec":
+        optional = {"colour": False}  # fields newer than some stored specs, with the value those were made with
         try:
-            return cls(**{k: d[k] for k in cls.__dataclass_fields__})
+            return cls(**{k: d[k] if k in d or k not in optional else optional[k] for k in cls.__dataclass_fields__})
         except KeyError as exc:
             raise ArtefactError(f"feature spec lacks {exc}; regenerate it with extract-features") from None
 
@@ -102,6 +104,25 @@ class DescriptorSpec:
         return b
 
 
+def colour_gradients(img) -> tuple[np.ndarray, np.ndarray]:
+    """``(gx, gy)`` float32 of an (h, w, 3) image: at each pixel the central-difference gradient of the channel
+    where it is largest (Dalal & Triggs's colour HOG), so a person whose clothing differs from the floor in hue
+    but not in brightness still has edges. Identical channels give the gray image's gradient exactly."""
+    img = np.asarray(img)
+    best_x = best_y = best_m = None
+    for c in range(img.shape[2]):
+        gx, gy = K.gradients(np.ascontiguousarray(img[:, :, c]))
+        m = gx * gx + gy * gy
+        if best_m is None:
+            best_x, best_y, best_m = gx, gy, m
+        else:
+            sel = m > best_m
+            best_x = np.where(sel, gx, best_x)
+            best_y = np.where(sel, gy, best_y)
+            best_m = np.where(sel, m, best_m)
+    return best_x, best_y
+
+
 class RamExtractor:
     """A descriptor on one camera: its lattice, its size model and the scan windows. Build once per camera."""
 
@@ -118,31 +139,57 @@ class RamExtractor:
             self._jr, self._jt = lat.jr, lat.jt
         else:
             self._jr = self._jt = np.ones(len(lat.pix), np.float32)
+        # the one-pass gradient kernel's pixels: the lattice's minus the image-border ones (zero gradient, no
+        # vote), with each fine bin's range, so the kernel needs neither bounds checks nor a fine histogram
+        w, h = lat.image_size
+        y, x = np.divmod(lat.pix, w)
+        inner = (x > 0) & (x < w - 1) & (y > 0) & (y < h - 1)
+        self._gpix = np.ascontiguousarray(lat.pix[inner])
+        self._gcos = np.ascontiguousarray(lat.cosp[inner])
+        self._gsin = np.ascontiguousarray(lat.sinp[inner])
+        self._gjr = np.ascontiguousarray(self._jr[inner])
+        self._gjt = np.ascontiguousarray(self._jt[inner])
+        self._gstart = np.searchsorted(lat.pbin[inner], np.arange(lat.nbins + 1)).astype(np.int64)
 
     # --- per frame ---------------------------------------------------------------------------------------------
     def integral(self, gray, timings: dict | None = None) -> np.ndarray:
         """One frame (2-D, any numeric dtype) → polar integral histogram ``S (nr + 1, na + 1, k)``. The array is
         the extractor's own buffer, overwritten by the next call: copy it to keep it."""
         img = np.ascontiguousarray(gray)
-        if img.ndim != 2:
-            raise ValueError(f"expected a 2-D gray image, got shape {img.shape}")
+        colour = img.ndim == 3 and bool(self.spec.colour) and self.fast_scan
+        if img.ndim == 3 and not colour:
+            from ..io.frames import to_gray_float
+
+            img = np.ascontiguousarray(to_gray_float(img))
+        if img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
+            raise ValueError(f"expected a 2-D gray or an (h, w, 3) colour image, got shape {img.shape}")
         w, h = self.lattice.image_size
-        if img.shape != (h, w):
+        if img.shape[:2] != (h, w):
             raise ArtefactError(f"frame is {img.shape[1]}x{img.shape[0]} but the camera is {w}x{h}; use the camera "
                                 f"file of this video (--camera) or recalibrate")
         lat = self.lattice
         t0 = time.perf_counter()
         k = 2 if self.spec.descriptor == "ram-haar" else self.spec.bins
-        if self._H is None:
-            self._H = np.empty((lat.nbins, k), np.float64)
+        if self._S is None:
             self._S = np.empty((lat.nr + 1, lat.na + 1, k), np.float64)
-        H, S = self._H, self._S
+        S = self._S
         if self.spec.descriptor == "ram-haar":
-            K.bin_values_into(H, img, lat.pix, lat.pbin)
-        else:  # gradients are computed inside the binning pass (fused), so "gradients" + "binning" is one figure
-            K.bin_image_orientations_into(H, img, lat.pix, lat.pbin, lat.cosp, lat.sinp, self._jr, self._jt)
-        t1 = time.perf_counter()
-        K.integral_into(S, H)
+            if self._H is None:
+                self._H = np.empty((lat.nbins, k), np.float64)
+            K.bin_values_into(self._H, img, lat.pix, lat.pbin)
+            t1 = time.perf_counter()
+            K.integral_into(S, self._H)
+        elif colour:  # per-channel gradients, the largest per pixel (Dalal & Triggs), then binning and the integral
+            gx, gy = colour_gradients(img)
+            if self._H is None:
+                self._H = np.empty((lat.nbins, k), np.float64)
+            K.bin_orientations_into(self._H, gx, gy, lat.pix, lat.pbin, lat.cosp, lat.sinp, self._jr, self._jt)
+            t1 = time.perf_counter()
+            K.integral_into(S, self._H)
+        else:  # gradients, binning and the integral in one pass (no fine histogram): one figure
+            K.integral_image_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
+                                               self._gjr, self._gjt)
+            t1 = time.perf_counter()
         if timings is not None:
             t2 = time.perf_counter()
             timings["binning"] = timings.get("binning", 0.0) + (t1 - t0)
@@ -195,9 +242,9 @@ class RamExtractor:
             for asp in aspects:
                 r = lo
                 while r <= hi + 1e-9:
-                    h, dth = (float(v) for v in self.sizes.at(r))
-                    h, dth = h * s, dth * s * asp
-                    wb = sp.window_of(np.array([[0.0, min(dth, 2 * math.pi), r - 0.5 * h, r + 0.5 * h]]))[0]
+                    pb = self.sizes.box([0.0], [r], s)  # clipped to the annulus when the size model is
+                    pb[:, 1] = min(pb[0, 1] * asp, 2 * math.pi)
+                    wb = sp.window_of(pb)[0]
                     i0 = int(np.round(lat.ring_index(wb[2])))
                     i1 = max(i0 + sp.cells_radial // 4, int(np.round(lat.ring_index(wb[3]))))
                     ncols = int(np.clip(round(2 * math.pi * sp.cells_angular / wb[1]), sp.cells_angular, lat.na))

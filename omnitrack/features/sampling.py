@@ -13,7 +13,7 @@ from ..errors import InputDataError
 from ..io.annotations import Annotations
 from ..io.frames import open_source, to_gray_float
 from .descriptors import RAM_DESCRIPTORS, DescriptorSpec, RamExtractor
-from .sizes import SizeModel
+from .sizes import SizeModel, clip_boxes, radial_coordinate
 
 TWO_PI = 2.0 * math.pi
 
@@ -40,25 +40,61 @@ def load_camera_and_sizes(seq: dict, ann: Annotations, p: dict):
                              f"use the camera of this sequence")
     boxes = ann.to_array()
     boxes = boxes[boxes[:, 6] >= p["min_visibility"]][:, 2:6] if len(boxes) else np.zeros((0, 4))
+    mv = min_visible_of(p)
+    if mv is not None:
+        boxes = clip_boxes(boxes, cam.annulus)
     sizes, cam = SizeModel.for_training(cam, boxes, p["person_height_m"], p["person_width_m"],
-                                           p["min_person_px"])
-    corr = p.get("box_correction")
-    if corr:
-        sizes = sizes.scaled(corr["height"], corr["dtheta"])
-    return cam, sizes
+                                        p["min_person_px"], min_visible=mv)
+    return cam, sizes.corrected(correction_of(p), cam)
+
+
+def min_visible_of(p: dict) -> float | None:
+    """The size model's ``min_visible`` of stored sampling parameters: ``min_person_visible`` > 0, else None
+    (parameters from before it existed: whole people only)."""
+    v = float(p.get("min_person_visible") or 0.0)
+    return v if v > 0 else None
+
+
+def correction_of(p: dict) -> dict | None:
+    """The learnt box correction of stored sampling parameters: the radius-dependent one when there is one, else
+    the global ``box_correction`` (older parameters), else None."""
+    return p.get("radial_correction") or p.get("box_correction") or None
+
+
+def annotated_boxes(ann: Annotations, cam, p: dict) -> np.ndarray:
+    """Polar boxes (N, 4) of the well-visible annotated people, clipped to the annulus when the size model is."""
+    a = ann.to_array()
+    a = a[a[:, 6] >= p["min_visibility"]][:, 2:6] if len(a) else np.zeros((0, 4))
+    return clip_boxes(a, cam.annulus) if min_visible_of(p) is not None else a
+
+
+def size_samples(seq: dict, p: dict) -> tuple[str, np.ndarray, np.ndarray]:
+    """``(mount, u (N,), ratios (N, 2))`` of the sequence's well-visible annotated boxes: their radial coordinate
+    (:func:`radial_coordinate`) and their (radial length, angular width) over the camera's uncorrected person-size
+    model's at their centre radius (NaN outside its range)."""
+    ann = Annotations.load(seq["annotations"])
+    q = dict(p, box_correction=None, radial_correction=None)
+    cam, sizes = load_camera_and_sizes(seq, ann, q)
+    b = annotated_boxes(ann, cam, q)
+    if len(b) == 0:
+        return cam.mount, np.zeros(0), np.zeros((0, 2))
+    return cam.mount, radial_coordinate(cam, 0.5 * (b[:, 2] + b[:, 3]), sizes.source), sizes.ratios(b)
 
 
 def size_ratios(seq: dict, p: dict) -> np.ndarray:
     """Ratios (N, 2) of the sequence's well-visible annotated boxes to the camera's uncorrected person-size model."""
-    ann = Annotations.load(seq["annotations"])
-    q = dict(p, box_correction=None)
-    _, sizes = load_camera_and_sizes(seq, ann, q)
-    a = ann.to_array()
-    a = a[a[:, 6] >= p["min_visibility"]] if len(a) else a
-    return sizes.ratios(a[:, 2:6]) if len(a) else np.zeros((0, 2))
+    return size_samples(seq, p)[2]
 
 
-def gray_of(img) -> np.ndarray:
+def gray_of(img, spec: DescriptorSpec | None = None) -> np.ndarray:
+    """The frame as the extractor of ``spec`` reads it: the 8-bit colour frame itself for a colour HOG-type RAM
+    descriptor (``spec.colour``) when its channels differ, float32 gray otherwise (a gray frame stored as three equal
+    channels — thermal video — takes the faster gray path, which gives the same histogram)."""
+    a = np.asarray(img)
+    if (spec is not None and getattr(spec, "colour", False) and spec.descriptor in ("ram-hog", "ram-gradcode")
+            and a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8
+            and not (np.array_equal(a[:, :, 0], a[:, :, 1]) and np.array_equal(a[:, :, 0], a[:, :, 2]))):
+        return a
     return to_gray_float(img)
 
 
@@ -134,8 +170,10 @@ def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
         fa = by_frame.get(fr.index)
         if fa is None:
             continue
-        gray = gray_of(fr.image)
+        gray = gray_of(fr.image, spec)
         people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
+        if sizes.annulus is not None:  # the part of each person the image shows, as the size model has it
+            people = clip_boxes(people, sizes.annulus)
         vis = np.array([q.visibility for q in fa.people], float)
         pos = people[vis >= p["min_visibility"]]
         # windows must sit inside the scan's radius range to be comparable with what the scan sees
@@ -201,7 +239,7 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
         fa = by_frame.get(fr.index)
         if fa is None:
             continue
-        gray = gray_of(fr.image)
+        gray = gray_of(fr.image, spec)
         people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
         if spec.descriptor in RAM_DESCRIPTORS:
             f = det.scores(gray)

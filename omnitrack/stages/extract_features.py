@@ -17,7 +17,9 @@ log = logging.getLogger("omnitrack.extract_features")
 STAGE = "extract_features"
 
 GEOMETRY_FIELDS = ("cells_radial", "cells_angular", "ring_px", "angle_px", "context_radial", "context_angular")
-SIZE_FIELDS = ("person_height_m", "person_width_m", "min_person_px")
+# descriptor settings stored in the spec of HOG-type RAM descriptors only (config field → spec field)
+RAM_HOG_FIELDS = {"colour_gradients": "colour"}
+SIZE_FIELDS = ("person_height_m", "person_width_m", "min_person_px", "min_person_visible")
 
 
 def descriptor_spec(descriptor: str, fc):
@@ -25,6 +27,8 @@ def descriptor_spec(descriptor: str, fc):
     from ..features.descriptors import RAM_DESCRIPTORS, DescriptorSpec
 
     kw = {k: getattr(fc, k) for k in GEOMETRY_FIELDS}
+    if descriptor in ("ram-hog", "ram-gradcode"):
+        return DescriptorSpec.make(descriptor, **kw, **{v: getattr(fc, k) for k, v in RAM_HOG_FIELDS.items()})
     if descriptor in RAM_DESCRIPTORS:
         return DescriptorSpec.make(descriptor, **kw)
     # the unwrap baseline shares the lattice rings, the context margins and the sample sets
@@ -66,6 +70,34 @@ def box_correction(seqs, p) -> dict:
     return {"height": float(med[0]), "dtheta": float(med[1]), "n": int(len(r))}
 
 
+def radial_correction(seqs, p) -> dict | None:
+    """The radius-dependent box correction (``omnitrack.features.sizes.SizeCorrection``) fitted on the training
+    sequences' well-visible annotated boxes against the cameras' person-size model, per mount; None when no
+    sequence gives a sample."""
+    from ..features.sampling import size_samples
+    from ..features.sizes import SizeCorrection
+
+    by_mount: dict[str, tuple[list, list]] = {}
+    for s in seqs:
+        try:
+            mount, u, r = size_samples(s, p)
+        except Exception as exc:  # noqa: BLE001 - a bad sequence is reported by the extraction itself
+            log.debug("%s: no size samples (%s)", s["name"], exc)
+            continue
+        us, rs = by_mount.setdefault(mount, ([], []))
+        us.append(u)
+        rs.append(r)
+    if not by_mount:
+        return None
+    corr = SizeCorrection.fit({m: (np.concatenate(u), np.concatenate(r)) for m, (u, r) in by_mount.items()})
+    for m, c in corr.mounts.items():
+        log.info("size correction (%s, %d boxes): height x%s, width x%s over u %s", m, c["n"],
+                 np.round(np.exp(np.polyval(c["height"], np.linspace(*c["u_range"], 3))), 2),
+                 np.round(np.exp(np.polyval(c["dtheta"], np.linspace(*c["u_range"], 3))), 2),
+                 np.round(c["u_range"], 2))
+    return corr.to_dict() if corr.mounts else None
+
+
 def _job(args):
     from ..features.sampling import extract_sequence
 
@@ -96,7 +128,9 @@ def run(ws, cfg, dataset, force: bool = False, jobs: int = 1, progress: bool = T
     spec = descriptor_spec(fc.descriptor, fc)
     p = sampling_params(cfg, cfg.extract_features.width_jitter if width_jitter is None else width_jitter)
     seqs = [seq_dict(r) for r in refs]
-    p["box_correction"] = box_correction(seqs, p)
+    p["size_correction"] = fc.size_correction
+    p["box_correction"] = box_correction(seqs, p) if fc.size_correction != "off" else None
+    p["radial_correction"] = radial_correction(seqs, p) if fc.size_correction == "radial" else None
     out = ws.features(name)
     spec_path = ws.features_spec(name)
     inputs = {s["name"]: digest_obj([digest_file(s["annotations"]), digest_file(s["camera"]) if s["camera"] else None,

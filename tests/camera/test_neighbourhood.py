@@ -164,3 +164,60 @@ def test_annulus_camera_size_fit_is_robust_and_serves_the_map():
     assert cam.size_fit["r0_range"][0] <= lo < hi <= cam.size_fit["r0_range"][1]
     with pytest.raises(ArtefactError, match="no size_fit"):
         NeighbourhoodMap(AnnulusCamera(image_size=(64, 64), centre=(32, 32), annulus=(1, 30)))
+
+
+# --- partly visible people (annulus-clipped boxes) -----------------------------------------------------------------
+def test_visible_box_equals_whole_box_when_the_person_is_inside():
+    """A person wholly inside the annulus: the clipped box is the whole box (radii exact: the corner generators are
+    sampled; width from 33 sampled heights vs the 3 of person_polar_box, so within 1 %), visible share 1."""
+    from omnitrack.camera.neighbourhood import person_visible_box
+
+    cam = get_preset("fisheye", mount="ceiling", height_m=3.0)
+    D = np.array([0.8, 1.5, 3.0])
+    _, dth, rin, rout = person_polar_box(cam, D)
+    assert np.all(rout <= cam.annulus[1]) and np.all(rin >= cam.annulus[0])
+    _, dth_v, rin_v, rout_v, vis = person_visible_box(cam, D)
+    np.testing.assert_allclose(vis, 1.0)
+    np.testing.assert_allclose(rin_v, rin, rtol=1e-9)
+    np.testing.assert_allclose(rout_v, rout, rtol=1e-9)
+    np.testing.assert_allclose(dth_v, dth, rtol=1e-2)
+
+
+def test_visible_box_is_clipped_to_the_annulus_and_counts_the_imaged_height():
+    """A low upward-looking rig: a near person's legs leave the field of view. The box runs from the head to the
+    rim, and the visible share is the share of heights the brute-force projection puts inside the annulus."""
+    from omnitrack.camera.neighbourhood import person_visible_box
+
+    cam = get_preset("fisheye", mount="floor", height_m=0.8)
+    r_min, r_max = cam.annulus
+    D = np.array([0.6, 1.0, 2.0])
+    _, dth, rin, rout, vis = person_visible_box(cam, D, n_z=201)
+    z = np.linspace(0, H_PERSON, 201)
+    for k, d in enumerate(D):
+        pts = world_to_camera(np.r_[d - 0.25, d + 0.25][:, None] * np.ones(len(z)), 0.0, z[None, :] * np.ones((2, 1)),
+                              0.8, "floor")
+        _, r = cam.to_polar(cam.project(pts))
+        r = r.reshape(2, -1)
+        inside = (np.isfinite(r) & (r >= r_min) & (r <= r_max)).any(axis=0)
+        assert vis[k] == pytest.approx(inside.mean())
+        assert 0.0 < vis[k] < 1.0  # partly visible
+        assert rout[k] == pytest.approx(r_max)  # feet beyond the rim
+        assert r_min <= rin[k] < rout[k]
+        assert rin[k] == pytest.approx(np.nanmin(r), rel=1e-9)  # the head end is the real one
+
+
+def test_floor_mount_gets_a_non_degenerate_scan_range_with_partly_visible_people():
+    """The whole-person table of a low upward-looking rig is a sliver at the horizon; with people half inside the
+    annulus counted, the scan covers a wide band, every box inside the annulus, r0 increasing."""
+    cam = get_preset("fisheye", mount="floor", height_m=0.8)
+    whole = NeighbourhoodMap(cam, H_PERSON, W_PERSON)
+    lo_w, hi_w = whole.radius_range(full=True)
+    part = NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=0.5)
+    t = part.table
+    lo, hi = t["r0"][0], t["r0"][-1]
+    assert not (hi_w - lo_w > 0.1 * cam.annulus[1])  # the old range: degenerate (NaN or a sliver)
+    assert hi - lo > 0.25 * cam.annulus[1]
+    assert np.all(t["r_in"] >= cam.annulus[0] - 1e-9) and np.all(t["r_out"] <= cam.annulus[1] + 1e-9)
+    assert np.all(np.diff(t["r0"]) > 0)
+    with pytest.raises(ArtefactError, match="min_visible"):
+        NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=1.5)
