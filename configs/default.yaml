@@ -83,7 +83,8 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
 detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.
   method: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
   model: ''  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
-  threshold: 0.5  # minimum Platt posterior of a detection
+  threshold: 0.1  # minimum Platt posterior of a detection written to the CSV (the tail feeds the tracker's low-score association and AP's ranking; people counts and P/R use evaluate.operating_threshold)
+  overlay_threshold: 0.5  # detections drawn on --overlay videos have at least this posterior
   nms_iou: 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
   scale_steps: 1  # extra window scales on each side of the model-given size (± one step by default)
   scale_step: 1.15  # ratio between neighbouring window scales

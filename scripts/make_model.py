@@ -122,10 +122,10 @@ def score_split(data: Path, ws: Path, split: str = "test", part: str = "all", pl
                 thresholds=(0.5, 0.7, 0.8, 0.9, 0.95)) -> dict:
     """AP50 (polar IoU) and operating-point figures of ``ws/detections/*.csv`` against ``data``'s annotations
     (probabilities recomputed with ``platt`` = (A, B) when given), at the detect threshold and at ``thresholds``."""
-    from omnitrack.config.detect import DetectConfig
+    from omnitrack.config.evaluate import EvaluateConfig
     from omnitrack.evaluate.detection import combine_matches, detection_metrics, match_detections
 
-    thr = DetectConfig().threshold
+    thr = EvaluateConfig().operating_threshold
     pairs = [(s, *_load_pair(data, ws, s, platt)) for s in _test_sequences(data, split, part)]
 
     def at(t):
@@ -203,10 +203,10 @@ def main(argv=None) -> int:
     if not args.no_real_check and shared.exists():
         sys.path.insert(0, str(REPO / "scripts"))
         import real_data_check as rdc
-        from omnitrack.config.detect import DetectConfig
+        from omnitrack.config.evaluate import EvaluateConfig
         from omnitrack.detect.model import Detector
 
-        report["real_fisheye"] = rdc.check_fisheye(Detector.load(model), DetectConfig().threshold, verbose=False)
+        report["real_fisheye"] = rdc.check_fisheye(Detector.load(model), EvaluateConfig().operating_threshold, verbose=False)
     report["seconds"] = time.perf_counter() - t0
     (ws / "make_model_report.json").write_text(json.dumps(report, indent=1, default=float))
     fs = report["feature_spec"] or {}

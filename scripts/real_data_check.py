@@ -306,18 +306,18 @@ def check_pyomniunwarp(det, threshold, out: Path | None = None, height_m: float 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--model", type=Path, default=None, help="model folder (default: the shipped default model)")
-    ap.add_argument("--threshold", type=float, default=None, help="operating posterior (default: detect.threshold)")
+    ap.add_argument("--threshold", type=float, default=None, help="operating posterior (default: evaluate.operating_threshold)")
     ap.add_argument("--lunch2-gt", type=Path, default=None, help="CEPDOF Lunch2 ground truth (DAFTrack list JSON)")
     ap.add_argument("--out", type=Path, default=REPO / "bench-results" / "real")
     args = ap.parse_args(argv)
-    from omnitrack.config.detect import DetectConfig
+    from omnitrack.config.evaluate import EvaluateConfig
     from omnitrack.detect.model import DEFAULT_MODEL_DIR, Detector
 
     if not SHARED.exists():
         print(f"{SHARED} not found: no real data to check", file=sys.stderr)
         return 2
     det = Detector.load(args.model or DEFAULT_MODEL_DIR)
-    thr = DetectConfig().threshold if args.threshold is None else args.threshold
+    thr = EvaluateConfig().operating_threshold if args.threshold is None else args.threshold
     args.out.mkdir(parents=True, exist_ok=True)
     print(f"model {det.path} ({det.spec_doc['feature_spec'].get('descriptor')}, digest {det.digest}), "
           f"threshold {thr}")

@@ -93,11 +93,11 @@ def _half_split_scores(img, gt, model_dir, threshold):
 
 
 def test_default_model_finds_real_people_with_few_false_positives(exhibition):
-    from omnitrack.config.detect import DetectConfig
+    from omnitrack.config.evaluate import EvaluateConfig
     from omnitrack.detect.model import DEFAULT_MODEL_DIR
 
     img, gt = exhibition
-    thr = DetectConfig().threshold
+    thr = EvaluateConfig().operating_threshold  # the operating point users count people at
     ap50, tp, fp, n_gt = _half_split_scores(img, gt, DEFAULT_MODEL_DIR, thr)
     print(f"real exhibition: AP50 {ap50:.3f}; at p >= {thr}: TP {tp} FP {fp} of {n_gt}")
     assert n_gt == 89

@@ -17,7 +17,8 @@ class DetectConfig:
 
     method: str = "ram-hog"  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
     model: str = ""  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
-    threshold: float = 0.5  # minimum Platt posterior of a detection
+    threshold: float = 0.1  # minimum Platt posterior of a detection written to the CSV (the tail feeds the tracker's low-score association and AP's ranking; people counts and P/R use evaluate.operating_threshold)
+    overlay_threshold: float = 0.5  # detections drawn on --overlay videos have at least this posterior
     nms_iou: float = 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
     scale_steps: int = 1  # extra window scales on each side of the model-given size (± one step by default)
     scale_step: float = 1.15  # ratio between neighbouring window scales
@@ -37,6 +38,8 @@ class DetectConfig:
             raise ConfigError(f"config key 'detect.method': {self.method!r} is not one of {', '.join(METHODS)}")
         if not 0.0 <= self.threshold <= 1.0:
             raise ConfigError(f"config key 'detect.threshold': {self.threshold} not in [0, 1]")
+        if not 0.0 <= self.overlay_threshold <= 1.0:
+            raise ConfigError(f"config key 'detect.overlay_threshold': {self.overlay_threshold} not in [0, 1]")
         if not 0.0 < self.nms_iou < 1.0:
             raise ConfigError(f"config key 'detect.nms_iou': {self.nms_iou} not in (0, 1)")
         if not self.angular_factors or any(f <= 0 for f in self.angular_factors):

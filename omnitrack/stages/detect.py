@@ -63,7 +63,8 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
             for b, s, pr, c in zip(boxes, f, p, xy):
                 rows.append((fr.index, b[0], b[1], b[2], b[3], c[0], c[1], s, pr))
             if overlay is not None:
-                writer = _overlay_frame(writer, overlay, fr.image, boxes, p, cam.centre, src.fps)
+                keep = p >= dcfg.overlay_threshold
+                writer = _overlay_frame(writer, overlay, fr.image, boxes[keep], p[keep], cam.centre, src.fps)
             n += 1
     finally:
         if writer is not None:

@@ -536,8 +536,14 @@ def track_one(job: dict) -> dict:
             raise InputDataError(f"{app['source']}: frames are {src.size[0]}x{src.size[1]} but camera "
                                  f"{app['camera']} is {app_cam.image_size[0]}x{app_cam.image_size[1]}; give the "
                                  f"camera of this video")
-        reader = SequentialFrames(src.frames(), name=seq)
-        appearance = appearance_for_camera(Detector.load(app["model"]), app_cam, reader)
+        from ..features.descriptors import DescriptorSpec
+        from ..features.sampling import gray_of
+
+        model = Detector.load(app["model"])
+        fspec = DescriptorSpec.from_dict(model.spec_doc["feature_spec"])
+        # the frames as the model's extractor reads them (colour for a colour-gradient model), as detect does
+        reader = SequentialFrames(src.frames(), name=seq, to_gray=lambda im: gray_of(im, fspec))
+        appearance = appearance_for_camera(model, app_cam, reader)
     tr = track_sequence(det, cfg, centre, camera=camera if cfg.tracker == "polar-pf" else None, frames=frames,
                         rng=rng, appearance=appearance)
     out = job["outputs"]

@@ -10,6 +10,7 @@ Ground truth per frame and person (DESIGN §4):
 - **visibility**: pixels whose nearest surface is this person ÷ pixels whose ray hits this person at all (the
   kernel counts both in one pass, so occlusion by people and clutter counts);
 - **world**: the feet position (x, y, 0) in metres in the world frame of :mod:`omnitrack.synth.render`;
+- a person's box bounds the part of the body imaged inside the annulus (a low rig cuts legs off at the rim);
 - people with fewer than ``min_pixels`` unoccluded pixels or less than ``min_in_annulus`` of their body inside the
   annulus are left out; fully occluded people stay, with visibility 0.
 """
@@ -129,11 +130,18 @@ def people_boxes(camera, parts_list, in_annulus_min: float):
         if not fin.any():
             out.append((None, 0.0))
             continue
-        frac = float(np.count_nonzero(camera.in_annulus(pix[fin]))) / len(p)
+        inside = camera.in_annulus(pix[fin])
+        frac = float(np.count_nonzero(inside)) / len(p)
         if frac < in_annulus_min:
             out.append((None, frac))
             continue
-        out.append((polar_box_of_points(pix[fin], camera.centre), frac))
+        # the part of the person the image shows: an annotator boxes what is inside the mirror ring / image circle,
+        # not the legs a low upward-looking rig cannot see
+        box = polar_box_of_points(pix[fin][inside], camera.centre)
+        if box is not None:
+            r_lo, r_hi = (float(v) for v in camera.annulus)
+            box = (box[0], box[1], max(box[2], r_lo), min(box[3], r_hi))
+        out.append((box, frac))
     return out
 
 
@@ -184,6 +192,7 @@ def render_sequence(spec: dict, camera, cfg, on_frame: Callable[[int, np.ndarray
             progress(1)
     extra = {"modality": spec["modality"], "polarity": "switched" if spec.get("switched") else "normal",
              "generator": "omnitrack synth", "seed": int(spec["seed"]),
-             "box_rule": "projected body surface samples (incl. hair, hat, coat, skirt, bags, carried items), +0.5 px"}
+             "box_rule": "projected body surface samples inside the annulus (incl. hair, hat, coat, skirt, bags, "
+                         "carried items), +0.5 px, clipped to the annulus"}
     return Annotations(sequence=spec["name"], image_size=tuple(camera.image_size), centre=tuple(camera.centre),
                        fps=fps, frames=frames, extra=extra)

@@ -150,8 +150,11 @@ def test_ground_truth_consistent_with_camera(mount, rng):
             pts = [_random_points(p, rng) for p in parts]
             pix = project_world(cam, np.concatenate(pts))
             pix = pix[np.all(np.isfinite(pix), axis=1)]
+            # the box bounds what the image shows: every body point imaged inside the annulus, and nothing beyond it
+            pix = pix[cam.in_annulus(pix)]
             inside = point_in_polar_box(pix, box.polar, cam.centre)
             assert inside.all(), f"frame {f} person {body.pid}: {np.count_nonzero(~inside)} points outside the box"
+            assert cam.annulus[0] - 1e-9 <= box.r_in < box.r_out <= cam.annulus[1] + 1e-9
             # visibility from the id buffer; the unoccluded count equals a render of this person alone
             vis_px = int(np.count_nonzero(out.pid == k))
             alone = render_tables(table, S.pack([(S.person_prims(body, parts), 0, 0)], False), 1, room, rm,
