@@ -98,6 +98,10 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   cascade: true  # early rejection on a few block rows when the model carries a cascade
   floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last
   contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
+  radial_dup_frac: 0.3  # a box on the same azimuth as a stronger one (angular gap < half the narrower width) whose mid-radius is within this fraction of a person's model-given radial length is a duplicate of it (one person found twice along the radius; 0.4+ starts removing real people one behind the other); 0 = off
+  radial_search: [-0.1, 0.0, 0.1]  # after the width / shift search each detection's mid-radius is re-scored shifted by these fractions of its radial length ...
+  height_search: []  # ... jointly with its radial length × these factors (empty = length kept; 0.9/1/1.1 added background false positives on held-out visible); both empty = off
+  radial_margin: 0.5  # ... and a radial move is taken only when it raises the score by more than this, in Platt logit units (|A|·Δf): an ungated search promotes background windows
 
 track:
   tracker: polar-pf  # "polar-pf" (rotational-kinematics particle filter) or "kalman-xy" (baseline)

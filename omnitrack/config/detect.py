@@ -32,6 +32,10 @@ class DetectConfig:
     cascade: bool = True  # early rejection on a few block rows when the model carries a cascade
     floor_prob: float = 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last
     contain_frac: float = 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
+    radial_dup_frac: float = 0.3  # a box on the same azimuth as a stronger one (angular gap < half the narrower width) whose mid-radius is within this fraction of a person's model-given radial length is a duplicate of it (one person found twice along the radius; 0.4+ starts removing real people one behind the other); 0 = off
+    radial_search: tuple[float, ...] = (-0.1, 0.0, 0.1)  # after the width / shift search each detection's mid-radius is re-scored shifted by these fractions of its radial length ...
+    height_search: tuple[float, ...] = ()  # ... jointly with its radial length × these factors (empty = length kept; 0.9/1/1.1 added background false positives on held-out visible); both empty = off
+    radial_margin: float = 0.5  # ... and a radial move is taken only when it raises the score by more than this, in Platt logit units (|A|·Δf): an ungated search promotes background windows
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -50,6 +54,12 @@ class DetectConfig:
             raise ConfigError(f"config key 'detect.floor_prob': {self.floor_prob} not in (0, 1)")
         if self.contain_frac <= 0:
             raise ConfigError(f"config key 'detect.contain_frac': {self.contain_frac} must be > 0")
+        if self.radial_dup_frac < 0:
+            raise ConfigError(f"config key 'detect.radial_dup_frac': {self.radial_dup_frac} must be >= 0 (0 = off)")
+        if any(f <= 0 for f in self.height_search):
+            raise ConfigError(f"config key 'detect.height_search': {list(self.height_search)} must be > 0")
+        if self.radial_margin < 0:
+            raise ConfigError(f"config key 'detect.radial_margin': {self.radial_margin} must be >= 0")
         if not 0.0 <= self.refine_iou < 1.0:
             raise ConfigError(f"config key 'detect.refine_iou': {self.refine_iou} not in [0, 1)")
         if self.frame_step < 1:

@@ -135,13 +135,18 @@ def build(det: Detector, cam, dcfg, pending: dict | None = None, *, scan: dict |
 
 
 def _suppression_settings(dcfg, scan: dict | None) -> dict:
-    """``floor_prob`` / ``contain_frac`` of the RAM detector from ``scan`` or the detect config when either
+    """``floor_prob`` / ``contain_frac`` / ``radial_dup_frac`` / ``radial_margin`` / ``radial_search`` /
+    ``height_search`` of the RAM detector from ``scan`` or the detect config when either
     carries them (requested as detect config fields); otherwise the detector's own defaults."""
     out = {}
-    for k in ("floor_prob", "contain_frac"):
+    for k in ("floor_prob", "contain_frac", "radial_dup_frac", "radial_margin"):
         v = (scan or {}).get(k, getattr(dcfg, k, None))
         if v is not None:
             out[k] = float(v)
+    for k in ("radial_search", "height_search"):
+        v = (scan or {}).get(k, getattr(dcfg, k, None))
+        if v is not None:
+            out[k] = tuple(float(x) for x in v)
     return out
 
 

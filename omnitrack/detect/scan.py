@@ -15,7 +15,7 @@ from ..kernels import ram as K
 # Scan settings that belong in config/detect.py (requested from the lead); until they are there, the detect stage
 # passes these values explicitly (``build(..., scan=...)``) and this is their only home.
 SCAN_FIELDS = ("angular_factors", "refine_iou", "width_search", "shift_search", "cascade", "floor_prob",
-               "contain_frac")
+               "contain_frac", "radial_dup_frac", "radial_search", "height_search", "radial_margin")
 
 
 def scan_settings(dcfg) -> dict:
@@ -126,13 +126,20 @@ def refine(boxes, weights, keep, iou_min: float) -> np.ndarray:
     return out
 
 
-def suppress_duplicates(boxes, scores, iou_max: float, contain_frac: float) -> np.ndarray:
+def suppress_duplicates(boxes, scores, iou_max: float, contain_frac: float, radial_frac: float = 0.0,
+                        lengths=None) -> np.ndarray:
     """Indices kept (descending score) by greedy polar suppression of near-duplicates: a box is suppressed by a
     stronger kept box when their sector IoU exceeds ``iou_max`` (the NMS rule) or when its centre (mid-angle,
     mid-radius) lies inside the stronger box's sector and more than ``contain_frac`` of its own area lies in it
     (the containment rule, for a box beside or inside a person's box whose angular width differs so much that the
     IoU stays low). ``contain_frac`` ≥ 1 turns the containment rule off. A box is suppressed only by stronger
-    ones, so dropping the boxes below any score before or after gives the same survivors above it."""
+    ones, so dropping the boxes below any score before or after gives the same survivors above it.
+
+    ``radial_frac`` > 0 adds the person-extent rule: ``j`` is a duplicate of a stronger ``i`` on the same azimuth
+    (angular gap between their mid-angles below half the narrower width) whose mid-radius lies within
+    ``radial_frac`` × ``lengths[i]`` of ``i``'s — one person found twice, shifted along the radius, with an IoU too
+    low for the NMS rule. ``lengths`` (N,): the model-given radial length of a person at each box's mid-radius
+    (default: the boxes' own radial lengths)."""
     from ..evaluate.matching import polar_area, polar_intersection
 
     boxes = np.asarray(boxes, float).reshape(-1, 4)
@@ -151,6 +158,10 @@ def suppress_duplicates(boxes, scores, iou_max: float, contain_frac: float) -> n
               & (rc[None, :] >= boxes[:, None, 2]) & (rc[None, :] <= boxes[:, None, 3]))
     frac = np.where(area[None, :] > 0, inter / np.maximum(area[None, :], 1e-300), 0.0)  # share of j inside i
     sup = (iou > iou_max) | (inside & (frac > contain_frac))  # (i, j): i suppresses j when i is stronger
+    if radial_frac > 0:
+        L = (boxes[:, 3] - boxes[:, 2]) if lengths is None else np.asarray(lengths, float).reshape(-1)
+        half = 0.5 * np.minimum(np.minimum(boxes[:, None, 1], boxes[None, :, 1]), 2 * math.pi)
+        sup |= (d < half) & (np.abs(rc[None, :] - rc[:, None]) < radial_frac * L[:, None])
     order = np.argsort(-scores, kind="stable")
     dead = np.zeros(n, bool)
     keep = []
@@ -171,14 +182,18 @@ class RamDetector:
     ram-haar normalises over the whole window, so its windows are described one by one and scored in chunks.
     Detections: greedy polar NMS (wraps at 2π) of the candidates above a fixed internal floor ``floor_prob`` (or
     the threshold, when that is lower), each kept box the score-weighted mean of the candidates overlapping it
-    (``refine_iou``; 0 or less turns it off), the local width / shift search, a second suppression of the
-    searched boxes by IoU and containment (:func:`suppress_duplicates`), and the posterior threshold last: the
+    (``refine_iou``; 0 or less turns it off), the local width / shift search, the gated radial / length search
+    (``radial_search`` × ``height_search``, taken only above ``radial_margin``; empty = off), a second suppression
+    of the searched boxes by IoU, containment and person extent along the radius (``radial_dup_frac`` of the
+    model-given radial length; :func:`suppress_duplicates`), and the posterior threshold last: the
     detections at posterior ≥ p do not depend on the threshold the scan ran with (for p ≥ ``floor_prob``)."""
 
     def __init__(self, extractor, model, *, scale_steps: int, scale_step: float, radial_stride: float,
                  angular_stride: float, threshold: float, nms_iou: float, chunk: int = 2048,
                  aspects=(1.0,), refine_iou: float = 0.0, cascade: bool = True, width_search=(),
-                 shift_search=(), floor_prob: float = 0.01, contain_frac: float = 0.7):
+                 shift_search=(), floor_prob: float = 0.01, contain_frac: float = 0.7,
+                 radial_dup_frac: float = 0.3, radial_search=(-0.1, 0.0, 0.1), height_search=(),
+                 radial_margin: float = 0.5):
         self.ex = extractor
         self.model = model
         sp = extractor.spec
@@ -209,6 +224,15 @@ class RamDetector:
         self.floor_prob = float(floor_prob)
         self.f_floor = min(logit_threshold(self.floor_prob, model.A, model.B), self.f_min)
         self.contain_frac = float(contain_frac)
+        if float(radial_dup_frac) < 0 or float(radial_margin) < 0:
+            raise ConfigError(f"detect radial_dup_frac / radial_margin: {radial_dup_frac} / {radial_margin} must be "
+                              f">= 0 (0 turns the radial duplicate rule off / accepts any improvement)")
+        if any(float(v) <= 0 for v in height_search):
+            raise ConfigError(f"detect height_search: {list(height_search)} must be > 0; give e.g. [0.9, 1.0, 1.1]")
+        self.radial_dup_frac = float(radial_dup_frac)
+        self.radial_search = tuple(float(v) for v in radial_search)
+        self.height_search = tuple(float(v) for v in height_search)
+        self.radial_margin = float(radial_margin)
         if extractor.fast_scan:
             nbr = (sp.cells_radial - sp.block) // sp.block_stride + 1
             nba = (sp.cells_angular - sp.block) // sp.block_stride + 1
@@ -285,12 +309,63 @@ class RamDetector:
         out[better] = cand.reshape(len(boxes), n, 4)[better, best[better]]
         return out, np.where(better, fb, scores)
 
+    def radial_local_search(self, S, boxes, scores):
+        """Radial refinement after :meth:`local_search`: each box's mid-radius is shifted by the fractions
+        ``radial_search`` of its radial length jointly with its length scaled by ``height_search`` (angles kept;
+        boxes clipped to the annulus like the scan's), and the best-scoring candidate replaces the box only when
+        it beats the box's score by ``radial_margin`` in Platt logit units (``|A| · Δf``) — a radial move must be
+        clearly better, since a window sliding along a person onto the floor next to it often scores about the
+        same. Returns the boxes and their scores (a moved box's score is its own window's)."""
+        boxes = np.array(boxes, float).reshape(-1, 4)
+        scores = np.asarray(scores, float)
+        sh = np.asarray(self.radial_search or (0.0,), float)
+        hf = np.asarray(self.height_search or (1.0,), float)
+        if len(boxes) == 0 or (len(sh) == 1 and len(hf) == 1 and sh[0] == 0.0 and hf[0] == 1.0):
+            return boxes, scores
+        Hs, Fs = np.meshgrid(sh, hf, indexing="ij")
+        Hs, Fs = Hs.ravel(), Fs.ravel()
+        n = len(Hs)
+        h = boxes[:, 3] - boxes[:, 2]
+        rm = 0.5 * (boxes[:, 2] + boxes[:, 3])
+        cand = np.repeat(boxes, n, axis=0)
+        rmc = np.repeat(rm, n) + np.tile(Hs, len(boxes)) * np.repeat(h, n)
+        hc = np.repeat(h, n) * np.tile(Fs, len(boxes))
+        cand[:, 2] = np.maximum(rmc - 0.5 * hc, 0.0)
+        cand[:, 3] = rmc + 0.5 * hc
+        ann = getattr(self.ex.sizes, "annulus", None)
+        if ann is not None:
+            from ..features.sizes import clip_boxes
+
+            cand = clip_boxes(cand, ann)
+        ok = cand[:, 3] - cand[:, 2] > 0.25 * np.repeat(h, n)  # a candidate squeezed against the rim is no box
+        f = np.full(len(cand), -np.inf)
+        if ok.any():
+            f[ok] = (self.ex.describe(S, cand[ok]) @ self._w + self._b).astype(float)
+        f = f.reshape(len(boxes), n)
+        best = np.argmax(f, axis=1)
+        fb = f[np.arange(len(boxes)), best]
+        better = abs(float(self.model.A)) * (fb - scores) > self.radial_margin
+        better &= fb > scores
+        out = boxes.copy()
+        out[better] = cand.reshape(len(boxes), n, 4)[better, best[better]]
+        return out, np.where(better, fb, scores)
+
+    def person_lengths(self, boxes) -> np.ndarray:
+        """Model-given radial length of a person at each box's mid-radius (the scan's size model)."""
+        boxes = np.asarray(boxes, float).reshape(-1, 4)
+        return np.asarray(self.ex.sizes.at(0.5 * (boxes[:, 2] + boxes[:, 3]))[0], float)
+
     def detect(self, gray, timings: dict | None = None):
         """``(boxes (K, 4), scores (K,), probs (K,))``, descending score: polar NMS of the candidates above the
         internal floor, box refinement (score-weighted mean of overlapping candidates when ``refine_iou`` > 0),
-        the local width / shift search, duplicate suppression (IoU > ``nms_iou`` or containment) and the posterior
+        the local width / shift search, the radial search, duplicate suppression (IoU > ``nms_iou``, containment
+        or the same person along the radius) and the posterior
         threshold last, so the set at posterior ≥ p is the same whatever threshold ≤ p the scan ran with."""
-        f = self.scores(gray, timings)
+        return self.postprocess(self.scores(gray, timings), timings)
+
+    def postprocess(self, f, timings: dict | None = None):
+        """:meth:`detect` after the scan: the detections of the window scores ``f`` of the frame whose integral
+        histogram the extractor holds (the last one :meth:`scores` ran on)."""
         t0 = time.perf_counter()
         sel = np.nonzero(f >= self.f_floor)[0]
         k = nms(self.boxes[sel], f[sel], self.nms_iou)
@@ -301,10 +376,13 @@ class RamDetector:
             boxes = self.boxes[sel[k]]
         if (self.width_search or self.shift_search) and len(boxes):
             boxes, fk = self.local_search(self.ex._S, boxes, fk)
+        if (self.radial_search or self.height_search) and len(boxes):
+            boxes, fk = self.radial_local_search(self.ex._S, boxes, fk)
         # the threshold first (suppression is by stronger boxes only, so this does not change the survivors)
         above = fk >= self.f_min
         boxes, fk = boxes[above], fk[above]
-        keep = suppress_duplicates(boxes, fk, self.nms_iou, self.contain_frac)
+        keep = suppress_duplicates(boxes, fk, self.nms_iou, self.contain_frac, self.radial_dup_frac,
+                                   self.person_lengths(boxes) if self.radial_dup_frac > 0 else None)
         boxes, fk = boxes[keep], fk[keep]
         if timings is not None:
             timings["nms"] = timings.get("nms", 0.0) + time.perf_counter() - t0
