@@ -1,6 +1,6 @@
 """``make model``: rebuild the default detector shipped in omnitrack/data/default_model/ (svm.npz, spec.json).
 
-    python scripts/make_model.py [--work build/default-model] [--sequences 8] [--frames 30] [--seed 11]
+    python scripts/make_model.py [--work build/default-model] [--sequences 16] [--frames 18] [--seed 11]
                                  [--no-copy] [--no-demo-check] [--no-real-check]
 
 Steps, all through the CLI so the recipe is exactly what a user would run:
@@ -153,8 +153,8 @@ def score_split(data: Path, ws: Path, split: str = "test", part: str = "all", pl
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--work", type=Path, default=REPO / "build" / "default-model")
-    ap.add_argument("--sequences", type=int, default=8, help="sequences per split")
-    ap.add_argument("--frames", type=int, default=30)
+    ap.add_argument("--sequences", type=int, default=16, help="sequences per split (each its own rig, room and people)")
+    ap.add_argument("--frames", type=int, default=18)
     ap.add_argument("--seed", type=int, default=11)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--no-copy", action="store_true", help="train only; leave the shipped model alone")
