@@ -179,13 +179,15 @@ class RamExtractor:
             K.bin_values_into(self._H, img, lat.pix, lat.pbin)
             t1 = time.perf_counter()
             K.integral_into(S, self._H)
-        elif colour:  # per-channel gradients, the largest per pixel (Dalal & Triggs), then binning and the integral
-            gx, gy = colour_gradients(img)
-            if self._H is None:
-                self._H = np.empty((lat.nbins, k), np.float64)
-            K.bin_orientations_into(self._H, gx, gy, lat.pix, lat.pbin, lat.cosp, lat.sinp, self._jr, self._jt)
+        elif colour:  # the strongest channel's gradient per pixel (Dalal & Triggs), binning and integral: one pass
+            if img.dtype == np.uint8:
+                K.integral_colour_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
+                                                    self._gjr, self._gjt)
+            else:  # other dtypes (not what gray_of hands out): the gradient images first, same pass after
+                gx, gy = colour_gradients(img)
+                K.integral_gradient_orientations_into(S, gx, gy, self._gpix, self._gstart, self._gcos, self._gsin,
+                                                      self._gjr, self._gjt)
             t1 = time.perf_counter()
-            K.integral_into(S, self._H)
         else:  # gradients, binning and the integral in one pass (no fine histogram): one figure
             K.integral_image_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
                                                self._gjr, self._gjt)

@@ -92,10 +92,18 @@ def gray_of(img, spec: DescriptorSpec | None = None) -> np.ndarray:
     channels — thermal video — takes the faster gray path, which gives the same histogram)."""
     a = np.asarray(img)
     if (spec is not None and getattr(spec, "colour", False) and spec.descriptor in ("ram-hog", "ram-gradcode")
-            and a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8
-            and not (np.array_equal(a[:, :, 0], a[:, :, 1]) and np.array_equal(a[:, :, 0], a[:, :, 2]))):
+            and a.ndim == 3 and a.shape[2] == 3 and a.dtype == np.uint8 and not _equal_channels(a)):
         return a
     return to_gray_float(img)
+
+
+def _equal_channels(a: np.ndarray) -> bool:
+    """Whether the three channels of ``a`` are identical: a sparse sample first (one differing pixel settles it for
+    a colour frame at a fraction of the cost), the whole frame only when the sample agrees."""
+    s = a[::7, ::5]
+    if not (np.array_equal(s[:, :, 0], s[:, :, 1]) and np.array_equal(s[:, :, 0], s[:, :, 2])):
+        return False
+    return bool(np.array_equal(a[:, :, 0], a[:, :, 1]) and np.array_equal(a[:, :, 0], a[:, :, 2]))
 
 
 def _overlaps(cands: np.ndarray, people: np.ndarray) -> np.ndarray:

@@ -484,26 +484,23 @@ def unsigned_angle(gt, gr):
     """``atan2(gt, gr) mod π`` in [0, π) by octant reduction and a degree-11 odd minimax polynomial for atan on
     [0, 1] (max error about 1e-7 rad — far below an orientation bin; several times cheaper than ``math.atan2``).
     A deterministic function of (gt, gr), so rotation invariance of the descriptors is exact."""
-    if gt < 0.0:  # unsigned: (gr, gt) and (−gr, −gt) are one orientation
-        gt = -gt
-        gr = -gr
+    # written as selects (min / max, conditional expressions) rather than branches: the octant is random from pixel
+    # to pixel, so branches would mispredict; the arithmetic is the same either way
+    neg = gt < 0.0  # unsigned: (gr, gt) and (−gr, −gt) are one orientation
+    gr = -gr if neg else gr
     ax = abs(gr)
-    ay = gt
+    ay = abs(gt)
     if ax == 0.0 and ay == 0.0:
         return 0.0
     swap = ay > ax
-    z = ax / ay if swap else ay / ax
+    z = min(ax, ay) / max(ax, ay)
     z2 = z * z
     p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
         -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
         - 0.00405540768500 * z2)))))))
-    if swap:
-        p = 0.5 * _PI - p
-    if gr < 0.0:
-        p = _PI - p
-    if p >= _PI:
-        p -= _PI
-    return p
+    p = 0.5 * _PI - p if swap else p
+    p = _PI - p if gr < 0.0 else p
+    return p - _PI if p >= _PI else p
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -539,6 +536,13 @@ def _pixel_gradient(flat, p, w, c, s, fr, ft):
     orientation)``; ``(-1, 0)`` when the gradient is exactly zero (the pixel votes nothing)."""
     gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
     gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
+    return _frame_gradient(gxv, gyv, c, s, fr, ft)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _frame_gradient(gxv, gyv, c, s, fr, ft):
+    """Image gradient ``(gxv, gyv)`` (float32) in the pixel's radial frame → ``(magnitude, unsigned orientation)``,
+    ``(-1, 0)`` for a zero gradient: the arithmetic every one-pass kernel shares, so they agree bit for bit."""
     if gxv == 0.0 and gyv == 0.0:
         return -1.0, 0.0
     gr = (gxv * c + gyv * s) * fr
@@ -549,7 +553,8 @@ def _pixel_gradient(flat, p, w, c, s, fr, ft):
 @nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
 def _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2):
     """Normalised block (br, column mm mod ncols) of a row into ``G[br, mm]``: its L2 norm from the cells' squared
-    norms ``cn``, then (``clip`` < 1) clip and renormalise (L2-Hys)."""
+    norms ``cn``, then (``clip`` < 1) clip and renormalise (L2-Hys) — the clip and the second norm in the same pass
+    as the first scaling."""
     u0 = br * bstride
     m = mm % ncols
     s2 = np.float32(0.0)
@@ -559,21 +564,76 @@ def _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2):
     sc = np.float32(1.0 / math.sqrt(s2 + eps2))
     run = block * k  # cells2[u, m·k:(m + block)·k] is one block row of the block
     base = m * k
-    for du in range(block):
-        o = du * run
-        for j in range(run):
-            G[br, mm, o + j] = cells2[u0 + du, base + j] * sc
     g = G[br, mm]
     if clip < 1.0:
         cl = np.float32(clip)
         s2 = np.float32(0.0)
-        for j in range(g.shape[0]):
-            t = min(g[j], cl)
-            g[j] = t
-            s2 += t * t
+        for du in range(block):
+            o = du * run
+            src = cells2[u0 + du]
+            for j in range(run):
+                t = min(src[base + j] * sc, cl)
+                g[o + j] = t
+                s2 += t * t
         sc = np.float32(1.0 / math.sqrt(s2 + eps2))
         for j in range(g.shape[0]):
             g[j] *= sc
+    else:
+        for du in range(block):
+            o = du * run
+            src = cells2[u0 + du]
+            for j in range(run):
+                g[o + j] = src[base + j] * sc
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _cell_row(S, cells2, cn, uu, ra, rb, edges, ncols, block, k, refl, band):
+    """Cell row ``uu`` of a scan row (rings ``[ra, rb)``, columns between ``edges``) into ``cells2[uu]`` (flat
+    ``(ncols + block)·k``, the first ``block`` columns repeated after the last) and its cells' squared norms
+    ``cn[uu]``: the ring band's cumulative sums at the column edges, then one contiguous difference."""
+    for m in range(ncols + 1):
+        e = edges[m]
+        o = m * k
+        for c in range(k):
+            band[o + c] = S[rb, e, c] - S[ra, e, c]
+    row = cells2[uu]
+    for j in range(ncols * k):
+        row[j] = np.float32(band[j + k] - band[j])
+    if refl:  # one radial flip reflects the orientation bins
+        for m in range(ncols):
+            o = m * k
+            for c in range(k // 2):
+                t = row[o + c]
+                row[o + c] = row[o + k - 1 - c]
+                row[o + k - 1 - c] = t
+    for m in range(ncols):
+        o = m * k
+        q = np.float32(0.0)
+        for c in range(k):
+            q += row[o + c] * row[o + c]
+        cn[uu, m] = q
+    for m in range(block):  # wrap columns
+        mm = m % ncols
+        for c in range(k):
+            row[(ncols + m) * k + c] = row[mm * k + c]
+        cn[uu, ncols + m] = cn[uu, mm]
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _cell_one(S, cells, cn, uu, ra, rb, e0, e1, m, ncols, block, k, refl):
+    """Cell (``uu``, column ``m``) alone, as :func:`_cell_row` forms it (and its wrap copy)."""
+    q = np.float32(0.0)
+    for c in range(k):
+        val = np.float32((S[rb, e1, c] - S[ra, e1, c]) - (S[rb, e0, c] - S[ra, e0, c]))
+        cc = k - 1 - c if refl else c
+        cells[uu, m, cc] = val
+    for c in range(k):
+        q += cells[uu, m, c] * cells[uu, m, c]
+    cn[uu, m] = q
+    if m < block:
+        for c in range(k):
+            cells[uu, ncols + m, c] = cells[uu, m, c]
+        cn[uu, ncols + m] = q
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -597,33 +657,35 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
     cells = np.empty((ncr, ncols + block, k), np.float32)
     cn = np.zeros((ncr, ncols + block), np.float32)
     edges = np.empty(ncols + 1, np.int64)
-    band = np.empty((ncols + 1, k), np.float64)
     for m in range(ncols + 1):
         edges[m] = (2 * m * na + ncols) // (2 * ncols)
+    # ring range of each cell row, in reading order
+    ra = np.empty(ncr, np.int64)
+    rb = np.empty(ncr, np.int64)
     for u in range(ncr):
-        ra = i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5))
-        rb = i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5))
-        ra = min(max(ra, 0), nr)
-        rb = min(max(rb, 0), nr)
         uu = ncr - 1 - u if flip_r else u
-        for m in range(ncols + 1):  # the ring band's cumulative sums at the column edges
-            e = edges[m]
-            for c in range(k):
-                band[m, c] = S[rb, e, c] - S[ra, e, c]
-        for m in range(ncols):
-            q = np.float32(0.0)
-            for c in range(k):
-                val = np.float32(band[m + 1, c] - band[m, c])
-                cc = k - 1 - c if refl else c
-                cells[uu, m, cc] = val
-                q += val * val
-            cn[uu, m] = q
-        for m in range(block):  # wrap columns
-            for c in range(k):
-                cells[uu, ncols + m, c] = cells[uu, m % ncols, c]
-            cn[uu, ncols + m] = cn[uu, m % ncols]
-    cells2 = cells.reshape(ncr, (ncols + block) * k)
+        ra[uu] = min(max(i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5)), 0), nr)
+        rb[uu] = min(max(i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5)), 0), nr)
     nbr = W.shape[0]
+    is1 = np.zeros(nbr, np.bool_)
+    for t in range(stage1.shape[0]):
+        is1[stage1[t]] = True
+    cascade = stage1.shape[0] > 0
+    # the cell rows every window needs (those of the stage-1 block rows; all without a cascade) are formed whole;
+    # the others cell by cell, for the windows that pass stage 1 only
+    have_c = np.zeros((ncr, ncols), np.bool_)
+    band = np.empty((ncols + 1) * k, np.float64)
+    cells2 = cells.reshape(ncr, (ncols + block) * k)
+    for br in range(nbr):
+        if cascade and not is1[br]:
+            continue
+        for du in range(block):
+            uu = br * bstride + du
+            if have_c[uu, 0]:
+                continue
+            _cell_row(S, cells2, cn, uu, ra[uu], rb[uu], edges, ncols, block, k, refl, band)
+            for m in range(ncols):
+                have_c[uu, m] = True
     nba = W.shape[1]
     blen = W.shape[2]
     span = (nba - 1) * bstride + 1  # block columns a window spans
@@ -632,10 +694,8 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
     G = np.empty((nbr, ntot, blen), np.float32)
     have = np.zeros((nbr, ntot), np.bool_)
     eps2 = np.float32(eps * eps)
-    is1 = np.zeros(nbr, np.bool_)
-    for t in range(stage1.shape[0]):
-        is1[stage1[t]] = True
-    cascade = stage1.shape[0] > 0
+    Gf = G.reshape(nbr, ntot * blen)
+    Wf = W.reshape(nbr, nba * blen)
     # every window needs its stage-1 blocks (or, without a cascade, all): form them in one sweep
     for br in range(nbr):
         if cascade and not is1[br]:
@@ -649,10 +709,16 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
         if cascade:
             for t in range(stage1.shape[0]):
                 br = stage1[t]
-                for ba in range(nba):
-                    m = m0 + ba * bstride
-                    for j in range(blen):
-                        acc += W[br, ba, j] * G[br, m, j]
+                if bstride == 1:  # the window's blocks of this row are contiguous in G, as are their weights
+                    wv = Wf[br]
+                    gv = Gf[br, m0 * blen:(m0 + nba) * blen]
+                    for j in range(nba * blen):
+                        acc += wv[j] * gv[j]
+                else:
+                    for ba in range(nba):
+                        m = m0 + ba * bstride
+                        for j in range(blen):
+                            acc += W[br, ba, j] * G[br, m, j]
             if acc + b < t1:
                 out[n] = -np.inf
                 continue
@@ -662,56 +728,179 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
             for ba in range(nba):
                 m = m0 + ba * bstride
                 if not have[br, m]:
+                    for du in range(block):
+                        uu = br * bstride + du
+                        for dv in range(block):
+                            mc = (m + dv) % ncols
+                            if not have_c[uu, mc]:
+                                _cell_one(S, cells, cn, uu, ra[uu], rb[uu], edges[mc], edges[mc + 1], mc, ncols,
+                                          block, k, refl)
+                                have_c[uu, mc] = True
                     _block_into(G, br, m, cells2, k, cn, ncols, block, bstride, clip, eps2)
                     have[br, m] = True
-                for j in range(blen):
-                    acc += W[br, ba, j] * G[br, m, j]
+                if bstride != 1:
+                    for j in range(blen):
+                        acc += W[br, ba, j] * G[br, m, j]
+            if bstride == 1:  # the row's blocks are formed: one contiguous dot product
+                wv = Wf[br]
+                gv = Gf[br, m0 * blen:(m0 + nba) * blen]
+                for j in range(nba * blen):
+                    acc += wv[j] * gv[j]
         out[n] = acc + b
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
 def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
     """Gradients, binning and the polar integral histogram in one pass, with no fine histogram in memory:
-    ``S (nr + 1, na + 1, k)`` of :func:`integral` ∘ :func:`bin_image_orientations_into`, bit for bit.
+    ``S (nr + 1, na + 1, k)`` of :func:`integral` ∘ :func:`bin_image_orientations_into` (to float rounding: the
+    per-pixel arithmetic is the same, its vectorised evaluation may round differently).
 
     ``pix`` are the lattice pixels **off the image border** (the border ones have zero gradient and vote nothing),
-    in fine-bin order; fine bin q owns ``pix[bstart[q]:bstart[q + 1]]`` (``bstart (nr·na + 1,)``). Each bin's
-    votes are summed in pixel order, as the two-pass kernels do, then the running sums of the integral are
-    updated."""
+    in fine-bin order; fine bin q owns ``pix[bstart[q]:bstart[q + 1]]`` (``bstart (nr·na + 1,)``). Ring by ring:
+    every pixel's magnitude and orientation first (a loop with no scattered stores, which the compiler
+    vectorises), then each bin's votes summed in pixel order and the running sums of the integral updated."""
     nr = S.shape[0] - 1
     na = S.shape[1] - 1
     k = S.shape[2]
     w = img.shape[1]
     flat = img.ravel()
-    step = _PI / k
-    inv = 1.0 / step
-    acc = np.zeros(k, np.float64)
-    row = np.zeros(k, np.float64)
+    inv = 1.0 / (_PI / k)
+    mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
     S[0, :, :] = 0.0
     for i in range(nr):
-        for c in range(k):
-            row[c] = 0.0
-            S[i + 1, 0, c] = 0.0
-        for a in range(na):
-            q = i * na + a
-            for c in range(k):
-                acc[c] = 0.0
-            for n in range(bstart[q], bstart[q + 1]):
-                p = pix[n]
-                mag, beta = _pixel_gradient(flat, p, w, cosp[n], sinp[n], fr[n], ft[n])
-                if mag < 0.0:
-                    continue
-                pos = beta * inv - 0.5
-                b0 = int(math.floor(pos))
-                f = pos - b0
-                b1 = b0 + 1
-                if b0 < 0:
-                    b0 += k
-                if b1 >= k:
-                    b1 -= k
-                acc[b0] += mag * (1.0 - f)
-                acc[b1] += mag * f
-            for c in range(k):
-                row[c] += acc[c]
-                S[i + 1, a + 1, c] = S[i, a + 1, c] + row[c]
+        n0 = bstart[i * na]
+        for n in range(n0, bstart[(i + 1) * na]):
+            p = pix[n]
+            gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
+            gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
+            mag, beta = _frame_gradient_nb(gxv, gyv, cosp[n], sinp[n], fr[n], ft[n])
+            mags[n - n0] = mag
+            poss[n - n0] = beta * inv - 0.5
+        _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
+    """:func:`integral_image_orientations_into` for an 8-bit (h, w, 3) colour frame: each lattice pixel's gradient
+    from its channel with the largest central-difference gradient (Dalal & Triggs's colour HOG, the rule of
+    ``colour_gradients``), computed in the same pass, then the same frame rotation, orientation, vote and running
+    sums. Equal channels give :func:`integral_image_orientations_into` of one channel bit for bit; any frame gives
+    :func:`integral_gradient_orientations_into` of ``colour_gradients(img)`` bit for bit. ``pix`` are flat pixel
+    indices ``y·w + x`` off the image border, as for the gray kernel."""
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    k = S.shape[2]
+    w3 = 3 * img.shape[1]
+    flat = img.ravel()
+    inv = 1.0 / (_PI / k)
+    mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
+    S[0, :, :] = 0.0
+    for i in range(nr):
+        n0 = bstart[i * na]
+        for n in range(n0, bstart[(i + 1) * na]):
+            gxv, gyv = _colour_gradient(flat, 3 * pix[n], w3)
+            mag, beta = _frame_gradient_nb(gxv, gyv, cosp[n], sinp[n], fr[n], ft[n])
+            mags[n - n0] = mag
+            poss[n - n0] = beta * inv - 0.5
+        _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
+    return S
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft):
+    """:func:`integral_image_orientations_into` from precomputed gradient images ``gx, gy`` (float32, e.g.
+    ``colour_gradients``): the reference the fused colour kernel is checked against bit for bit."""
+    nr = S.shape[0] - 1
+    na = S.shape[1] - 1
+    k = S.shape[2]
+    fx = gx.ravel()
+    fy = gy.ravel()
+    inv = 1.0 / (_PI / k)
+    mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
+    S[0, :, :] = 0.0
+    for i in range(nr):
+        n0 = bstart[i * na]
+        for n in range(n0, bstart[(i + 1) * na]):
+            p = pix[n]
+            mag, beta = _frame_gradient_nb(np.float32(fx[p]), np.float32(fy[p]), cosp[n], sinp[n], fr[n], ft[n])
+            mags[n - n0] = mag
+            poss[n - n0] = beta * inv - 0.5
+        _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
+    return S
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _colour_gradient(flat, p3, w3):
+    """Dalal–Triggs colour gradient ``(gx, gy)`` float32 of interior pixel ``p3 = 3·p`` of a flattened (h, w, 3)
+    image (row length ``w3 = 3·w``): each channel's central difference, the channel with the largest squared
+    magnitude kept (ties: the lowest channel index, as ``omnitrack.features.descriptors.colour_gradients``;
+    integer differences, so the comparison is exact)."""
+    bx = np.int32(flat[p3 + 3]) - np.int32(flat[p3 - 3])
+    by = np.int32(flat[p3 + w3]) - np.int32(flat[p3 - w3])
+    bm = bx * bx + by * by
+    for ch in range(1, 3):
+        q = p3 + ch
+        gx = np.int32(flat[q + 3]) - np.int32(flat[q - 3])
+        gy = np.int32(flat[q + w3]) - np.int32(flat[q - w3])
+        m = gx * gx + gy * gy
+        better = m > bm
+        bx = gx if better else bx
+        by = gy if better else by
+        bm = m if better else bm
+    return np.float32(bx), np.float32(by)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _frame_gradient_nb(gxv, gyv, c, s, fr, ft):
+    """:func:`_frame_gradient` without a branch: magnitude −1 (no vote) for a zero gradient."""
+    gr = (gxv * c + gyv * s) * fr
+    gt = (gyv * c - gxv * s) * ft
+    zero = gxv == 0.0 and gyv == 0.0
+    return (-1.0 if zero else math.sqrt(gr * gr + gt * gt)), unsigned_angle(gt, gr)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ring_buffers(bstart, nr, na, k):
+    """Per-ring scratch of the one-pass kernels: magnitudes and vote positions (longest ring), bin accumulator,
+    running row sums."""
+    maxn = 1
+    for i in range(nr):
+        maxn = max(maxn, bstart[(i + 1) * na] - bstart[i * na])
+    return np.empty(maxn, np.float64), np.empty(maxn, np.float64), np.zeros(k, np.float64), np.zeros(k, np.float64)
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _ring_votes(S, i, bstart, n0, mags, poss, acc, row):
+    """Ring ``i`` of the integral from its pixels' magnitudes and vote positions (``mags/poss[n - n0]``): each
+    fine bin's votes summed in pixel order, then the running sums."""
+    na = S.shape[1] - 1
+    k = S.shape[2]
+    for c in range(k):
+        row[c] = 0.0
+        S[i + 1, 0, c] = 0.0
+    for a in range(na):
+        q = i * na + a
+        for c in range(k):
+            acc[c] = 0.0
+        for n in range(bstart[q], bstart[q + 1]):
+            mag = mags[n - n0]
+            if mag < 0.0:
+                continue
+            _acc_vote(acc, poss[n - n0], mag, k)
+        for c in range(k):
+            row[c] += acc[c]
+            S[i + 1, a + 1, c] = S[i, a + 1, c] + row[c]
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def _acc_vote(acc, pos, mag, k):
+    """:func:`_vote` into one fine bin's accumulator ``acc (k,)``."""
+    b0 = int(math.floor(pos))
+    f = pos - b0
+    b1 = b0 + 1
+    if b0 < 0:
+        b0 += k
+    if b1 >= k:
+        b1 -= k
+    acc[b0] += mag * (1.0 - f)
+    acc[b1] += mag * f

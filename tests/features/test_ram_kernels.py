@@ -340,9 +340,10 @@ def test_fused_binning_equals_gradients_then_binning(case, dtype):
 
 @pytest.mark.parametrize("case", ["plain", "image_borders", "mirror_centre"])
 @pytest.mark.parametrize("dtype", [np.uint8, np.float32])
-def test_one_pass_integral_equals_binning_then_integral_bit_for_bit(case, dtype):
-    """The extractor's one-pass kernel (border pixels dropped, no fine histogram) gives the two-pass integral
-    exactly, and the extractor's integral is that kernel's."""
+def test_one_pass_integral_equals_binning_then_integral(case, dtype):
+    """The extractor's one-pass kernel (border pixels dropped, no fine histogram, the per-pixel gradients
+    vectorised) gives the two-pass integral to float rounding (the same arithmetic, evaluated in SIMD lanes: a few
+    ulp per vote, measured ≤ 5e-6 relative)."""
     ikw, lkw, _ = EDGE_CASES[case]
     img = donut_image(dtype=dtype, **ikw)
     lat = lattice(**lkw)
@@ -358,7 +359,7 @@ def test_one_pass_integral_equals_binning_then_integral_bit_for_bit(case, dtype)
     got = np.full_like(want, np.nan)
     K.integral_image_orientations_into(got, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
                                        fr[inner], ft[inner])
-    np.testing.assert_array_equal(got, want)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
     assert want[-1, -1].sum() > 0
 
 
@@ -395,3 +396,45 @@ def test_fractional_windows_reduce_to_integer_ones_and_rotate():
     frac90 = frac.copy()
     frac90[:, 2] += 11 * 16  # + na/4 bins = 16 · den
     np.testing.assert_allclose(ex.describe_windows(ex.integral(rot), frac90), ex.describe_windows(S, frac), atol=1e-6)
+
+
+@pytest.mark.parametrize("flip_r", [0, 1])
+@pytest.mark.parametrize("block_stride", [1, 2])
+def test_scan_row_cascade_equals_per_window_descriptors(flip_r, block_stride):
+    """The fused row scan with a cascade (stage-1 cell rows formed whole, the others cell by cell for the windows
+    that pass, orientation bins reflected on a radial flip, columns wrapping at θ = 0): each passing window scores
+    as its descriptor from :func:`hog_windows` dotted with the weights, and exactly the windows whose stage-1
+    partial score is below the threshold are rejected."""
+    img = donut_image(seed=4)
+    lat = lattice()
+    S = integral_of(img, lat)
+    ncr, nca, block, clip, k = 8, 4, 2, 0.2, 9
+    nbr = (ncr - block) // block_stride + 1
+    nba = (nca - block) // block_stride + 1
+    blen = block * block * k
+    rng = np.random.default_rng(9)
+    W = rng.normal(size=(nbr, nba, blen)).astype(np.float32)
+    b = np.float32(0.3)
+    i0, i1, ncols = 2, 11, 13  # 13 columns of 48 bins: fractional column edges
+    starts = np.arange(0, ncols, 1, dtype=np.int64)
+    win = np.zeros((ncols, 7), np.int64)
+    win[:, 0], win[:, 1], win[:, 2], win[:, 3], win[:, 4], win[:, 6] = i0, i1, starts * lat.na, nca * lat.na, flip_r, ncols
+    X = K.hog_windows(S, win, ncr, nca, block, block_stride, clip, 1e-3).astype(np.float64)
+    Wf = W.reshape(-1).astype(np.float64)
+    full = X @ Wf + b
+    stage1 = np.array([1, nbr - 1], np.int64)
+    dims = (stage1[:, None] * nba * blen + np.arange(nba * blen)).ravel()
+    part = X[:, dims] @ Wf[dims] + b
+    t1 = np.float32(np.median(part))
+    for st, thr in ((stage1, t1), (np.zeros(0, np.int64), np.float32(-np.inf))):
+        out = np.full(ncols, np.nan, np.float32)
+        K.scan_row(S, i0, i1, ncols, ncr, nca, block, block_stride, clip, 1e-3, bool(flip_r), True, W, b, starts,
+                   out, st, thr)
+        passed = np.isfinite(out)
+        if len(st):
+            assert 0 < passed.sum() < ncols
+            margin = np.abs(part - t1) > 1e-4
+            np.testing.assert_array_equal(passed[margin], part[margin] >= t1)
+        else:
+            assert passed.all()
+        np.testing.assert_allclose(out[passed], full[passed], atol=2e-4)
