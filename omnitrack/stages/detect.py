@@ -73,8 +73,10 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
     elapsed = time.perf_counter() - t0
     table = np.array(rows, dtype=DETECTION_DTYPE) if rows else np.zeros(0, DETECTION_DTYPE)
     write_detections(out_csv, table)
-    meta = {**header("omnitrack-detections-meta"), "sequence": src.name, "source": str(source),
-            "camera": str(camera_path), "camera_digest": cam.digest(), "model": str(model_path),
+    # absolute paths: track (which reads the frames and the camera again) may run from another directory
+    meta = {**header("omnitrack-detections-meta"), "sequence": src.name, "source": str(Path(source).resolve()),
+            "camera": str(Path(camera_path).resolve()), "camera_digest": cam.digest(),
+            "model": str(Path(model_path).resolve()),
             "model_digest": det.digest, "method": dcfg.method, "centre": list(cam.centre),
             "image_size": list(cam.image_size), "frames": n, "detections": len(table),
             "detect": dcfg_d, "scan": scan, "timing": {"seconds": elapsed, "fps": n / elapsed if elapsed > 0 else math.nan,
