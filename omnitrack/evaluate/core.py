@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -12,6 +13,8 @@ import numpy as np
 
 from ..errors import InputDataError, OmnitrackError
 from . import detection, tracking
+
+log = logging.getLogger("omnitrack.evaluate")
 
 # metrics where smaller is better: a --fail-under gate on these fails when the value is *above* the bound
 LOWER_IS_BETTER = frozenset({"LAMR", "count_MAE", "FP", "FN", "IDSW", "Frag", "ML", "IDFN", "IDFP", "op_FP",
@@ -77,7 +80,23 @@ def evaluate_dataset(cfg, gt: Mapping[str, Any], detections: Mapping[str, Any] |
                 curves[name] = res.pop("_curves")
                 entry["detection"] = _finite(res)
                 det_parts.append(m)
-            if name in tracks:
+            if name in tracks and g.ids is None:
+                # detection-only ground truth (e.g. a CEPDOF/COCO file without person ids): the tracks are still
+                # scored as detections when there are no detection files, but identity metrics cannot be
+                if name not in detections:
+                    t = tracks[name]
+                    m = detection.match_detections(
+                        g, t, kind, cfg.ap_thresholds, iou_threshold=cfg.iou_threshold,
+                        min_visibility=cfg.min_visibility, operating_threshold=cfg.operating_threshold, centre=c,
+                        centre_distance=cfg.centre_distance_px, n_frames=g.n_frames)
+                    res = detection.detection_metrics(m, cfg.iou_threshold, cfg.fppi_min, cfg.fppi_max,
+                                                      cfg.fppi_points, with_curves=True)
+                    curves[name] = res.pop("_curves")
+                    entry["detection"] = _finite(res)
+                    det_parts.append(m)
+                entry["tracking_skipped"] = "ground truth has no person ids"
+                log.warning("%s: ground truth has no person ids; tracking metrics skipped", name)
+            elif name in tracks:
                 met, counts = tracking.evaluate_tracking(
                     g, tracks[name], kind, centre=c, centre_distance=cfg.centre_distance_px,
                     min_visibility=cfg.min_visibility, n_frames=g.n_frames, threshold=cfg.iou_threshold)

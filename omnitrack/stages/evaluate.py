@@ -117,6 +117,13 @@ def run(ws: Workspace, cfg, gt, predictions=None, kind: str = "auto", fail_under
         raise ConfigError(f"ground-truth kind {kind!r} unknown; use one of {', '.join(external.GT_FORMATS)}")
     gt_seqs = external.read_ground_truth(gt, fmt=kind)
     dets, trks = load_predictions(ws, predictions)
+    pred_names = set(dets) | set(trks)
+    if Path(gt).is_file() and len(gt_seqs) == 1 and len(pred_names) == 1 and not set(gt_seqs) & pred_names:
+        # one ground-truth file (a CEPDOF/COCO JSON or gt.txt, named after the file) and one predicted sequence
+        # (named after its video or frame folder): the same recording whatever the names
+        (g_name,), (p_name,) = tuple(gt_seqs), tuple(pred_names)
+        log.warning("pairing the ground truth of %s (%r) with the only predicted sequence %r", gt, g_name, p_name)
+        gt_seqs = {p_name: gt_seqs[g_name]}
     centre = _camera_centre(ws)
     result = core.evaluate_dataset(cfg, gt_seqs, dets, trks, centre=centre)
     metrics = {**header("omnitrack-metrics"), "ground_truth": str(gt),

@@ -124,3 +124,29 @@ def test_config_validation():
     from omnitrack.config import evaluate as mod
 
     assert mod.SECTION == "evaluate" and mod.Section is EvaluateConfig
+
+
+def test_single_gt_file_pairs_with_the_only_predicted_sequence_and_skips_tracking_without_ids(tmp_path, rng):
+    """A CEPDOF/COCO file (named after the file, no person ids) and one predicted sequence (named after its frame
+    folder): they are paired, the detections scored, and the tracking metrics skipped (they need ids) instead of
+    failing the sequence."""
+    from omnitrack.geometry import polar_to_rotated
+
+    ws = make_case(tmp_path, rng, perfect=True)
+    ann = Annotations.load(tmp_path / "data" / "annotations" / "seq0.json")
+    images, anns = [], []
+    for f in ann.frames:
+        images.append({"id": f.frame + 1, "file_name": f"{f.frame:06d}.png", "width": 400, "height": 400})
+        for p in f.people:
+            rb = polar_to_rotated(np.array(p.polar), ann.centre).reshape(-1).tolist()
+            anns.append({"id": len(anns) + 1, "image_id": f.frame + 1, "bbox": rb})
+    gt = tmp_path / "gt_coco.json"
+    gt.write_text(json.dumps({"images": images, "annotations": anns}))
+    m = stage.run(ws, EvaluateConfig(plots=False), gt)
+    seq = m["sequences"]["seq0"]
+    assert seq["match"] == "rotated" and seq["tracking_skipped"] == "ground truth has no person ids"
+    assert "tracking" not in seq and seq["detection"]["AP50"] > 0.95
+    # a ground-truth *folder* is never paired by position: the names must match
+    make_case(tmp_path / "b", rng, seq="other")
+    with pytest.raises(InputDataError, match="no sequence has both"):
+        stage.run(ws, EvaluateConfig(plots=False), tmp_path / "b" / "data")
