@@ -67,8 +67,12 @@ def evaluate_dataset(cfg, gt: Mapping[str, Any], detections: Mapping[str, Any] |
         c = centre if centre is not None else g.centre
         entry: dict[str, Any] = {"n_frames": int(g.n_frames), "match": kind}
         try:
-            if name in detections:
-                d = detections[name]
+            d = detections.get(name)
+            if d is None and name in tracks and g.ids is None:
+                # detection-only ground truth (e.g. a CEPDOF/COCO file without person ids): with no detection
+                # files the tracks are scored as detections; identity metrics need ids and are skipped
+                d = tracks[name]
+            if d is not None:
                 if cfg.rank_by == "prob" and d.probs is not None:
                     d = dataclasses.replace(d, scores=d.probs)
                 m = detection.match_detections(
@@ -81,19 +85,6 @@ def evaluate_dataset(cfg, gt: Mapping[str, Any], detections: Mapping[str, Any] |
                 entry["detection"] = _finite(res)
                 det_parts.append(m)
             if name in tracks and g.ids is None:
-                # detection-only ground truth (e.g. a CEPDOF/COCO file without person ids): the tracks are still
-                # scored as detections when there are no detection files, but identity metrics cannot be
-                if name not in detections:
-                    t = tracks[name]
-                    m = detection.match_detections(
-                        g, t, kind, cfg.ap_thresholds, iou_threshold=cfg.iou_threshold,
-                        min_visibility=cfg.min_visibility, operating_threshold=cfg.operating_threshold, centre=c,
-                        centre_distance=cfg.centre_distance_px, n_frames=g.n_frames)
-                    res = detection.detection_metrics(m, cfg.iou_threshold, cfg.fppi_min, cfg.fppi_max,
-                                                      cfg.fppi_points, with_curves=True)
-                    curves[name] = res.pop("_curves")
-                    entry["detection"] = _finite(res)
-                    det_parts.append(m)
                 entry["tracking_skipped"] = "ground truth has no person ids"
                 log.warning("%s: ground truth has no person ids; tracking metrics skipped", name)
             elif name in tracks:
