@@ -53,7 +53,7 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
     t0 = time.perf_counter()
     try:
         for fr in src.frames(step=dcfg.frame_step):
-            g = gray_of(fr.image, getattr(scanner.ex, "spec", None))
+            g = gray_of(fr.image, getattr(getattr(scanner, "ex", None), "spec", None))
             if g.shape[:2] != (cam.image_size[1], cam.image_size[0]):
                 raise InputDataError(f"{source}: frame {fr.index} is {g.shape[1]}x{g.shape[0]} but camera "
                                      f"{camera_path} is {cam.image_size[0]}x{cam.image_size[1]}; give the camera "

@@ -84,7 +84,7 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
         for fr in open_source(s["source"]).frames(stop=max(frames) + 1):
             if fr.index not in want:
                 continue
-            boxes, f, _ = scanner.detect(gray_of(fr.image, getattr(scanner.ex, "spec", None)))
+            boxes, f, _ = scanner.detect(gray_of(fr.image, getattr(getattr(scanner, "ex", None), "spec", None)))
             fa = by_frame[fr.index]
             people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
             vis = np.array([q.visibility for q in fa.people], float)

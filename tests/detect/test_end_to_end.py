@@ -134,3 +134,23 @@ def test_missing_camera_says_how_to_get_one(tmp_path, trained):
     p = omni(ws2, "detect", clip, "--model", "ram-hog", check=False)
     assert p.returncode == 2 and "calibrate" in p.stderr and "annulus" in p.stderr
     _ = np
+
+
+def test_unwrap_hog_baseline_trains_and_detects_through_the_cli(trained):
+    """The baseline's whole path (panorama HOG features, SVM with the frame-level Platt refit on whole frames,
+    detectMultiScale) through the same commands; its scanner has no RAM extractor (regression: train-svm and
+    detect asked it for one)."""
+    from omnitrack.features.dataset import read_dataset
+    from omnitrack.io.tables import read_detections
+
+    root, ws, data = trained
+    omni(ws, "extract-features", data, "--descriptor", "unwrap-hog")
+    omni(ws, "train-svm", "--features", "unwrap-hog")
+    spec = json.loads((ws / "models" / "unwrap-hog" / "spec.json").read_text())
+    assert spec["platt"]["A"] < 0 and spec["platt_calibration"]["n_frames"] > 0
+    test = read_dataset(data, split="test")[0]
+    omni(ws, "detect", test.source, "--method", "unwrap-hog", "--model", "unwrap-hog")
+    meta = json.loads((ws / "detections" / f"{test.name}.json").read_text())
+    det = read_detections(ws / "detections" / f"{test.name}.csv")
+    assert meta["method"] == "unwrap-hog" and meta["frames"] == 20
+    assert len(det) == 0 or (np.all(det["prob"] >= 0.05) and np.all(det["r_out"] > det["r_in"]))
