@@ -137,22 +137,6 @@ def usable_for_size(polar, r_max, max_dtheta: float = 1.0, min_r_in: float = 0.0
     return (b[:, 1] <= max_dtheta) & (b[:, 2] >= min_r_in * r_max)
 
 
-def pending_fields() -> dict:
-    """The size-model fields ``detect.model.build`` takes: the extract-features config section's defaults, with the
-    stage's PENDING_FIELDS (while it still has them) on top."""
-    from dataclasses import asdict
-
-    from omnitrack.config.features import FeaturesConfig
-
-    out = asdict(FeaturesConfig())
-    try:
-        from omnitrack.stages.extract_features import PENDING_FIELDS
-    except ImportError:
-        PENDING_FIELDS = {}
-    out.update(PENDING_FIELDS)
-    return out
-
-
 def run_detector(det, cam, gray, threshold, dcfg_over=None):
     """Scan ``gray``: ``(boxes, scores, probs, seconds)``. The detections at the operating ``threshold`` come from a
     scan at that threshold (what ``omnitrack detect`` does: the scan may reject early against it); the ranking for
@@ -167,9 +151,9 @@ def run_detector(det, cam, gray, threshold, dcfg_over=None):
     if dcfg_over:
         dcfg = replace(dcfg, **dcfg_over)
     t0 = time.perf_counter()
-    b_op, f_op, p_op = build(det, cam, replace(dcfg, threshold=threshold), pending_fields()).detect(gray, {})
+    b_op, f_op, p_op = build(det, cam, replace(dcfg, threshold=threshold)).detect(gray, {})
     secs = time.perf_counter() - t0
-    b_lo, f_lo, p_lo = build(det, cam, replace(dcfg, threshold=1e-4), pending_fields()).detect(gray, {})
+    b_lo, f_lo, p_lo = build(det, cam, replace(dcfg, threshold=1e-4)).detect(gray, {})
     below = p_lo < threshold
     p_lo = np.minimum(p_lo, np.nextafter(threshold, 0.0))
     return (np.concatenate([b_op.reshape(-1, 4), b_lo[below].reshape(-1, 4)]),

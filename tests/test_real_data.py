@@ -32,20 +32,6 @@ def exhibition(shared_data):
     return img, gt
 
 
-def _pending() -> dict:
-    from dataclasses import asdict
-
-    from omnitrack.config.features import FeaturesConfig
-
-    out = asdict(FeaturesConfig())
-    try:
-        from omnitrack.stages.extract_features import PENDING_FIELDS
-    except ImportError:
-        PENDING_FIELDS = {}
-    out.update(PENDING_FIELDS)
-    return out
-
-
 def _half_split_scores(img, gt, model_dir, threshold):
     """(AP50 over both halves, TP, FP at the operating threshold, n_gt). The operating detections come from a scan
     at ``threshold`` (as ``omnitrack detect`` runs it), the AP ranking from a scan at a near-zero threshold."""
@@ -75,7 +61,7 @@ def _half_split_scores(img, gt, model_dir, threshold):
         fit = ~test & (pol[:, 1] <= 1.0) & (pol[:, 2] >= 0.05 * R_MAX)
         cam = AnnulusCamera(image_size=(w, h), centre=centre, annulus=(0.0, R_MAX)).fit_person_size(pol[fit])
         for t, collect in ((threshold, "op"), (1e-4, "rank")):
-            boxes, f, p = build(det_model, cam, replace(DetectConfig(), threshold=t), _pending()).detect(g)
+            boxes, f, p = build(det_model, cam, replace(DetectConfig(), threshold=t)).detect(g)
             in_half = ((boxes[:, 0] - t0) % (2 * np.pi)) < np.pi
             keep = in_half if test is half else ~in_half
             det = BoxSequence("det", "polar", 1, np.zeros(int(keep.sum()), int), boxes[keep], scores=f[keep],

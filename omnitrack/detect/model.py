@@ -98,11 +98,10 @@ def size_params(det: Detector) -> dict:
     return {k: float(params.get(k, defaults[k])) for k in ("person_height_m", "person_width_m", "min_person_px")}
 
 
-def build(det: Detector, cam, dcfg, pending: dict | None = None, *, scan: dict | None = None):
+def build(det: Detector, cam, dcfg, *, scan: dict | None = None):
     """The per-camera scanner of a loaded model on camera ``cam`` with the detect config section. The descriptor
     geometry (cells, lattice, context) and the person-size model come from the model's stored spec, never from the
-    current config. ``pending`` is accepted for callers of the old signature and ignored. ``scan`` overrides the
-    detect config's scan fields (``omnitrack.detect.scan.SCAN_FIELDS``)."""
+    current config. ``scan`` overrides the detect config's scan fields (``omnitrack.detect.scan.SCAN_FIELDS``)."""
     from ..features.descriptors import DescriptorSpec
     from ..features.sampling import make_extractor
     from ..features.sizes import SizeModel

@@ -136,13 +136,7 @@ def render_tables(table: RayTable, prims: np.ndarray, n_people: int, room: np.nd
 
 def pad_lights(lights) -> np.ndarray:
     """Lights as the kernel's (L, 8) rows: (L, 4) omni lights get a zero spot axis and exponent."""
-    a = np.asarray(lights, np.float64)
-    a = a.reshape(-1, a.shape[-1] if a.size else 4)
-    if a.shape[1] == 8:
-        return np.ascontiguousarray(a)
-    out = np.zeros((a.shape[0], 8))
-    out[:, :4] = a[:, :4]
-    return out
+    return _widen_rows(lights, 4, 8)
 
 
 def pad_shade(shade) -> np.ndarray:
@@ -155,13 +149,20 @@ def pad_shade(shade) -> np.ndarray:
 
 def pad_blobs(blobs) -> np.ndarray:
     """Floor blobs as the kernel's (B, 6) rows: (B, 3) = x, y, radius are round shadows of strength 1."""
-    a = np.asarray(blobs, np.float64)
-    a = a.reshape(-1, a.shape[-1] if a.size else 3)
-    if a.shape[1] == 6:
+    return _widen_rows(blobs, 3, 6, fill={5: 1.0})
+
+
+def _widen_rows(rows, short: int, full: int, fill=None) -> np.ndarray:
+    """``rows`` as a contiguous (N, full) float64 array: rows already ``full`` wide pass through; (N, short) rows
+    get the extra columns zero, or ``fill[column]``."""
+    a = np.asarray(rows, np.float64)
+    a = a.reshape(-1, a.shape[-1] if a.size else short)
+    if a.shape[1] == full:
         return np.ascontiguousarray(a)
-    out = np.zeros((a.shape[0], 6))
-    out[:, :3] = a[:, :3]
-    out[:, 5] = 1.0
+    out = np.zeros((a.shape[0], full))
+    out[:, :short] = a[:, :short]
+    for col, v in (fill or {}).items():
+        out[:, col] = v
     return out
 
 
