@@ -16,6 +16,7 @@ thread: numba kernels are serial; OpenCV is pinned to one thread (cv2.setNumThre
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -72,6 +73,7 @@ def main(argv=None) -> int:
             ap.error(f"--model {item!r}: give METHOD=DIR, e.g. ram-hog=WS/models/ram-hog")
         overrides[m] = Path(d)
     rows = {}
+    load0 = os.getloadavg()
     for modality in args.modalities.split(","):
         raw = raw_frames(modality)
         if not raw:
@@ -123,7 +125,8 @@ def main(argv=None) -> int:
              "Wall-clock ms split per stage; CPU ms = process time per frame (the machine may be shared: CPU time is "
              "the figure that does not depend on other load). RAM: gradients (per colour channel on colour input) are "
              "computed inside the binning + integral pass (one figure); cell look-ups, block normalisation and SVM "
-             "dot products are one fused loop with the cascade; NMS includes the local width/shift search.", "",
+             "dot products are one fused kernel call per frame with the cascade; NMS includes the local width/shift "
+             "and radial searches (split in the second table).", "",
              "| frames | method | input | fps (wall) | ms/frame (wall) | CPU ms/frame | fps (CPU) | gradients+binning"
              "+integral | cell look-ups + SVM | remap | HOG+SVM (OpenCV) | NMS | windows/frame "
              "| ratio vs unwrap-hog (CPU) |",
@@ -140,6 +143,19 @@ def main(argv=None) -> int:
                      f"{1000 / r['cpu_ms']:.1f} | {c('gradients', 'binning', 'integral')} | "
                      f"{c('lookups', 'svm', 'lookups+svm')} | {c('remap')} | {c('hog+svm')} | {c('nms')} | "
                      f"{r['windows'] or '—'} | {ratio} |")
+    post = [(k, r) for k, r in rows.items() if "post.nms" in r["split"]]
+    if post:
+        lines += ["", "RAM post-processing (the NMS column above), wall ms per frame:", "",
+                  "| frames | method | floor + polar NMS | width / shift search | radial search "
+                  "| threshold + suppression | detections/frame |", "|---|" + "---|" * 6]
+        for (mod, m), r in post:
+            s = r["split"]
+            lines.append(f"| {mod} ({r['n']}) | {m} | {s['post.nms']:.2f} | {s.get('post.local', 0.0):.2f} | "
+                         f"{s.get('post.radial', 0.0):.2f} | {s.get('post.suppress', 0.0):.2f} | "
+                         f"{r['det_per_frame']:.1f} |")
+    load1 = os.getloadavg()
+    lines += ["", f"Load average (1, 5, 15 min) at start {load0[0]:.2f}, {load0[1]:.2f}, {load0[2]:.2f}; at end "
+              f"{load1[0]:.2f}, {load1[1]:.2f}, {load1[2]:.2f} ({os.cpu_count()} cores)."]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -176,9 +176,12 @@ def suppress_duplicates(boxes, scores, iou_max: float, contain_frac: float, radi
 class RamDetector:
     """A trained linear model scanning one camera's frames with a RAM descriptor.
 
-    HOG-type descriptors (ram-hog, ram-gradcode) scan row by row with :func:`omnitrack.kernels.ram.scan_row`:
-    each row's cells are summed once, each normalised block is formed once and dotted with the weight blocks of
+    HOG-type descriptors (ram-hog, ram-gradcode) scan row by row, all rows in one kernel call
+    (:func:`omnitrack.kernels.ram.scan_rows_into`, row by row :func:`omnitrack.kernels.ram.scan_row`): each
+    row's cells are summed once, each normalised block is formed once and dotted with the weight blocks of
     every window position it takes — numerically the same as describing each window alone (float32 rounding).
+    The local searches score their candidate windows with :func:`omnitrack.kernels.ram.hog_scores` (no
+    descriptor matrix).
     ram-haar normalises over the whole window, so its windows are described one by one and scored in chunks.
     Detections: greedy polar NMS (wraps at 2π) of the candidates above a fixed internal floor ``floor_prob`` (or
     the threshold, when that is lower), each kept box the score-weighted mean of the candidates overlapping it
@@ -245,6 +248,7 @@ class RamDetector:
                 raise ValueError("scan windows are not grouped by row")
             self._offsets = np.searchsorted(self.row_of, np.arange(len(self.rows) + 1)).astype(np.int64)
             self._starts = (self.windows[:, 2] // extractor.lattice.na).astype(np.int64)
+            self._rows_c = np.ascontiguousarray(self.rows, np.int64)
 
     @property
     def n_windows(self) -> int:
@@ -257,12 +261,10 @@ class RamDetector:
         out = np.empty(len(self.windows), np.float32)
         t0 = time.perf_counter()
         if self.ex.fast_scan:
-            flip = bool(self.ex.flip_r)
-            for r in range(len(self.rows)):
-                o0, o1 = self._offsets[r], self._offsets[r + 1]
-                K.scan_row(S, int(self.rows[r, 0]), int(self.rows[r, 1]), int(self.rows[r, 2]), sp.cells_radial,
-                           sp.cells_angular, sp.block, sp.block_stride, sp.clip, 1e-3, flip, True, self._W,
-                           self._b, self._starts[o0:o1], out[o0:o1], self._stage1, self._t1)
+            # every row in one kernel call (the row-by-row :func:`omnitrack.kernels.ram.scan_row`, fused)
+            K.scan_rows_into(S, self._rows_c, self._offsets, self._starts, sp.cells_radial, sp.cells_angular,
+                             sp.block, sp.block_stride, sp.clip, 1e-3, bool(self.ex.flip_r), True, self._W, self._b,
+                             self._stage1, self._t1, out)
             if timings is not None:  # cell look-ups, block normalisation and dot products are one fused loop
                 timings["lookups+svm"] = timings.get("lookups+svm", 0.0) + time.perf_counter() - t0
         else:
@@ -280,6 +282,14 @@ class RamDetector:
         return out
 
     def _rescore(self, S, cand):
+        """Decision values (float64) of the windows around person boxes ``cand (N, 4)`` on integral ``S``: for
+        HOG-type descriptors one fused kernel (cells → blocks → dot product, no descriptor matrix;
+        :func:`omnitrack.kernels.ram.hog_scores`), otherwise the descriptors times the weights."""
+        if self.ex.fast_scan:
+            sp = self.ex.spec
+            win = np.ascontiguousarray(self.ex.windows_of_people(cand), np.int64)
+            return K.hog_scores(S, win, sp.cells_radial, sp.cells_angular, sp.block, sp.block_stride, sp.clip, 1e-3,
+                                self._w, float(self._b))
         return (self.ex.describe(S, cand) @ self._w + self._b).astype(float)
 
     def local_search(self, S, boxes, scores):
@@ -301,7 +311,7 @@ class RamDetector:
         cand = np.repeat(boxes, n, axis=0)
         cand[:, 0] = np.mod(cand[:, 0] + np.tile(H, len(boxes)) * cand[:, 1], 2 * math.pi)
         cand[:, 1] = np.minimum(cand[:, 1] * np.tile(F, len(boxes)), 2 * math.pi)
-        f = (self.ex.describe(S, cand) @ self._w + self._b).astype(float).reshape(len(boxes), n)
+        f = self._rescore(S, cand).reshape(len(boxes), n)
         best = np.argmax(f, axis=1)
         fb = f[np.arange(len(boxes)), best]
         better = fb > scores
@@ -340,7 +350,7 @@ class RamDetector:
         ok = cand[:, 3] - cand[:, 2] > 0.25 * np.repeat(h, n)  # a candidate squeezed against the rim is no box
         f = np.full(len(cand), -np.inf)
         if ok.any():
-            f[ok] = (self.ex.describe(S, cand[ok]) @ self._w + self._b).astype(float)
+            f[ok] = self._rescore(S, cand[ok])
         f = f.reshape(len(boxes), n)
         best = np.argmax(f, axis=1)
         fb = f[np.arange(len(boxes)), best]
@@ -365,7 +375,9 @@ class RamDetector:
 
     def postprocess(self, f, timings: dict | None = None):
         """:meth:`detect` after the scan: the detections of the window scores ``f`` of the frame whose integral
-        histogram the extractor holds (the last one :meth:`scores` ran on)."""
+        histogram the extractor holds (the last one :meth:`scores` ran on). ``timings`` gets ``nms`` (all of it)
+        and its parts ``post.nms`` (floor + polar NMS + refinement), ``post.local`` (width / shift search),
+        ``post.radial`` (radial search) and ``post.suppress`` (threshold + duplicate suppression)."""
         t0 = time.perf_counter()
         sel = np.nonzero(f >= self.f_floor)[0]
         k = nms(self.boxes[sel], f[sel], self.nms_iou)
@@ -374,10 +386,13 @@ class RamDetector:
             boxes = refine(self.boxes[sel], self.model.prob(f[sel].astype(float)), k, self.refine_iou)
         else:
             boxes = self.boxes[sel[k]]
+        t1 = time.perf_counter()
         if (self.width_search or self.shift_search) and len(boxes):
             boxes, fk = self.local_search(self.ex._S, boxes, fk)
+        t2 = time.perf_counter()
         if (self.radial_search or self.height_search) and len(boxes):
             boxes, fk = self.radial_local_search(self.ex._S, boxes, fk)
+        t3 = time.perf_counter()
         # the threshold first (suppression is by stronger boxes only, so this does not change the survivors)
         above = fk >= self.f_min
         boxes, fk = boxes[above], fk[above]
@@ -385,5 +400,8 @@ class RamDetector:
                                    self.person_lengths(boxes) if self.radial_dup_frac > 0 else None)
         boxes, fk = boxes[keep], fk[keep]
         if timings is not None:
-            timings["nms"] = timings.get("nms", 0.0) + time.perf_counter() - t0
+            t4 = time.perf_counter()
+            for key, dt in (("nms", t4 - t0), ("post.nms", t1 - t0), ("post.local", t2 - t1),
+                            ("post.radial", t3 - t2), ("post.suppress", t4 - t3)):
+                timings[key] = timings.get(key, 0.0) + dt
         return boxes, fk, self.model.prob(fk)

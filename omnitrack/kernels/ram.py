@@ -757,8 +757,9 @@ def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
 
     ``pix`` are the lattice pixels **off the image border** (the border ones have zero gradient and vote nothing),
     in fine-bin order; fine bin q owns ``pix[bstart[q]:bstart[q + 1]]`` (``bstart (nr·na + 1,)``). Ring by ring:
-    every pixel's magnitude and orientation first (a loop with no scattered stores, which the compiler
-    vectorises), then each bin's votes summed in pixel order and the running sums of the integral updated."""
+    the ring's pixel gradients gathered into two contiguous buffers, every pixel's magnitude and orientation from
+    them (:func:`_ring_orientations`, one branch-free loop the compiler vectorises), then each bin's votes summed
+    in pixel order and the running sums of the integral updated."""
     nr = S.shape[0] - 1
     na = S.shape[1] - 1
     k = S.shape[2]
@@ -766,16 +767,17 @@ def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
     flat = img.ravel()
     inv = 1.0 / (_PI / k)
     mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
+    gxr = np.empty(mags.shape[0], np.float32)
+    gyr = np.empty(mags.shape[0], np.float32)
     S[0, :, :] = 0.0
     for i in range(nr):
         n0 = bstart[i * na]
-        for n in range(n0, bstart[(i + 1) * na]):
+        n1 = bstart[(i + 1) * na]
+        for n in range(n0, n1):
             p = pix[n]
-            gxv = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
-            gyv = np.float32(flat[p + w]) - np.float32(flat[p - w])
-            mag, beta = _frame_gradient_nb(gxv, gyv, cosp[n], sinp[n], fr[n], ft[n])
-            mags[n - n0] = mag
-            poss[n - n0] = beta * inv - 0.5
+            gxr[n - n0] = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
+            gyr[n - n0] = np.float32(flat[p + w]) - np.float32(flat[p - w])
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
@@ -794,14 +796,17 @@ def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
     flat = img.ravel()
     inv = 1.0 / (_PI / k)
     mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
+    gxr = np.empty(mags.shape[0], np.float32)
+    gyr = np.empty(mags.shape[0], np.float32)
     S[0, :, :] = 0.0
     for i in range(nr):
         n0 = bstart[i * na]
-        for n in range(n0, bstart[(i + 1) * na]):
+        n1 = bstart[(i + 1) * na]
+        for n in range(n0, n1):
             gxv, gyv = _colour_gradient(flat, 3 * pix[n], w3)
-            mag, beta = _frame_gradient_nb(gxv, gyv, cosp[n], sinp[n], fr[n], ft[n])
-            mags[n - n0] = mag
-            poss[n - n0] = beta * inv - 0.5
+            gxr[n - n0] = gxv
+            gyr[n - n0] = gyv
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
@@ -817,14 +822,17 @@ def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, 
     fy = gy.ravel()
     inv = 1.0 / (_PI / k)
     mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
+    gxr = np.empty(mags.shape[0], np.float32)
+    gyr = np.empty(mags.shape[0], np.float32)
     S[0, :, :] = 0.0
     for i in range(nr):
         n0 = bstart[i * na]
-        for n in range(n0, bstart[(i + 1) * na]):
+        n1 = bstart[(i + 1) * na]
+        for n in range(n0, n1):
             p = pix[n]
-            mag, beta = _frame_gradient_nb(np.float32(fx[p]), np.float32(fy[p]), cosp[n], sinp[n], fr[n], ft[n])
-            mags[n - n0] = mag
-            poss[n - n0] = beta * inv - 0.5
+            gxr[n - n0] = np.float32(fx[p])
+            gyr[n - n0] = np.float32(fy[p])
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
@@ -857,6 +865,47 @@ def _frame_gradient_nb(gxv, gyv, c, s, fr, ft):
     gt = (gyv * c - gxv * s) * ft
     zero = gxv == 0.0 and gyv == 0.0
     return (-1.0 if zero else math.sqrt(gr * gr + gt * gt)), unsigned_angle(gt, gr)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _unsigned_angle_sel(gt, gr):
+    """:func:`unsigned_angle` with no early return (a zero gradient divides by 1 instead and gives 0 all the
+    same), so a loop calling it has no control flow and vectorises; the arithmetic is otherwise the same."""
+    neg = gt < 0.0
+    gr = -gr if neg else gr
+    ax = abs(gr)
+    ay = abs(gt)
+    swap = ay > ax
+    hi = max(ax, ay)
+    z = min(ax, ay) / (hi if hi > 0.0 else 1.0)
+    z2 = z * z
+    p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
+        -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
+        - 0.00405540768500 * z2)))))))
+    p = 0.5 * _PI - p if swap else p
+    p = _PI - p if gr < 0.0 else p
+    return p - _PI if p >= _PI else p
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _ring_orientations(gx, gy, cosp, sinp, fr, ft, n0, n1, inv, mags, poss):
+    """Magnitude and orientation-vote position of the lattice pixels ``n0 .. n1 - 1`` (one ring) from their image
+    gradients ``gx/gy[n - n0]`` (float32): the pixel's frame rotation and Jacobian factors, the magnitude (−1, no
+    vote, for a zero gradient) into ``mags[n - n0]`` and ``unsigned orientation · inv − ½`` into ``poss``.
+    One compiled loop without branches, shared by every one-pass kernel (so they agree bit for bit), which the
+    compiler vectorises."""
+    for n in range(n0, n1):
+        j = n - n0
+        gxv = gx[j]
+        gyv = gy[j]
+        c = cosp[n]
+        s = sinp[n]
+        gr = (gxv * c + gyv * s) * fr[n]
+        gt = (gyv * c - gxv * s) * ft[n]
+        zero = (gxv == 0.0) & (gyv == 0.0)
+        m = math.sqrt(gr * gr + gt * gt)
+        mags[j] = -1.0 if zero else m
+        poss[j] = _unsigned_angle_sel(gt, gr) * inv - 0.5
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -904,3 +953,244 @@ def _acc_vote(acc, pos, mag, k):
         b1 -= k
     acc[b0] += mag * (1.0 - f)
     acc[b1] += mag * f
+
+
+# ------------------------------------------------------------------------------- the whole scan in one call
+@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+def _cell_run(S, cells2, cn, uu, ra, rb, edges, ma, mb, ncols, block, k, refl, band):
+    """Cells ``[ma, mb)`` of cell row ``uu`` (``0 <= ma < mb <= ncols``) as :func:`_cell_row` forms them (same
+    arithmetic, bit for bit), with their wrap copies: the ring band at the run's column edges, then differences."""
+    for m in range(ma, mb + 1):
+        e = edges[m]
+        o = (m - ma) * k
+        for c in range(k):
+            band[o + c] = S[rb, e, c] - S[ra, e, c]
+    row = cells2[uu]
+    base = ma * k
+    for j in range((mb - ma) * k):
+        row[base + j] = np.float32(band[j + k] - band[j])
+    if refl:
+        for m in range(ma, mb):
+            o = m * k
+            for c in range(k // 2):
+                t = row[o + c]
+                row[o + c] = row[o + k - 1 - c]
+                row[o + k - 1 - c] = t
+    for m in range(ma, mb):
+        o = m * k
+        q = np.float32(0.0)
+        for c in range(k):
+            q += row[o + c] * row[o + c]
+        cn[uu, m] = q
+        if m < block:
+            for c in range(k):
+                row[(ncols + m) * k + c] = row[o + c]
+            cn[uu, ncols + m] = q
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, b, stage1,
+                   t1, out):
+    """Every row of a scan in one call: the scores of :func:`scan_row` for row ``r`` (``rows[r] = (i0, i1,
+    ncols, ·)``, windows ``offsets[r]:offsets[r + 1]`` of ``starts`` / ``out``), with scratch buffers allocated
+    once. Same cascade and the same per-window arithmetic; stage 1 runs over all the row's windows first, then the
+    cells the surviving windows need (and no others) are formed in contiguous column runs (one pass over the
+    integral histogram per run instead of one scattered read per cell), then their blocks block row by block row,
+    then their full scores. Rows are visited in order of their inner ring (consecutive rows then read overlapping
+    ring bands of ``S`` while they are still in cache); each row's scores do not depend on the order."""
+    k = S.shape[2]
+    na = S.shape[1] - 1
+    nr = S.shape[0] - 1
+    refl = orient and flip_r
+    nbr = W.shape[0]
+    nba = W.shape[1]
+    blen = W.shape[2]
+    span = (nba - 1) * bstride + 1
+    maxc = 1
+    maxw = 1
+    for r in range(rows.shape[0]):
+        maxc = max(maxc, rows[r, 2])
+        maxw = max(maxw, offsets[r + 1] - offsets[r])
+    cells = np.empty((ncr, maxc + block, k), np.float32)
+    cn = np.zeros((ncr, maxc + block), np.float32)
+    edges = np.empty(maxc + 1, np.int64)
+    ra = np.empty(ncr, np.int64)
+    rb = np.empty(ncr, np.int64)
+    is1 = np.zeros(nbr, np.bool_)
+    for t in range(stage1.shape[0]):
+        is1[stage1[t]] = True
+    cascade = stage1.shape[0] > 0
+    need_row = np.zeros(ncr, np.bool_)  # cell rows formed whole for every window (stage 1, or all without)
+    for br in range(nbr):
+        if cascade and not is1[br]:
+            continue
+        for du in range(block):
+            need_row[br * bstride + du] = True
+    band = np.empty((maxc + 1) * k, np.float64)
+    G = np.empty((nbr, maxc + span, blen), np.float32)
+    mark = np.zeros(maxc, np.bool_)
+    bmark = np.zeros(maxc + span, np.bool_)
+    surv = np.empty(maxw, np.int64)
+    part = np.empty(maxw, np.float32)
+    eps2 = np.float32(eps * eps)
+    Wf = W.reshape(nbr, nba * blen)
+    order = np.argsort(rows[:, 0], kind="mergesort")
+    for ri in range(rows.shape[0]):
+        r = order[ri]
+        i0 = rows[r, 0]
+        i1 = rows[r, 1]
+        ncols = rows[r, 2]
+        o0 = offsets[r]
+        nw = offsets[r + 1] - o0
+        ntot = ncols + span
+        cells2 = cells.reshape(ncr, (maxc + block) * k)
+        for m in range(ncols + 1):
+            edges[m] = (2 * m * na + ncols) // (2 * ncols)
+        for u in range(ncr):
+            uu = ncr - 1 - u if flip_r else u
+            ra[uu] = min(max(i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5)), 0), nr)
+            rb[uu] = min(max(i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5)), 0), nr)
+        for uu in range(ncr):
+            if need_row[uu]:
+                _cell_run(S, cells2, cn, uu, ra[uu], rb[uu], edges, 0, ncols, ncols, block, k, refl, band)
+        Gf = G.reshape(nbr, (maxc + span) * blen)
+        for br in range(nbr):
+            if cascade and not is1[br]:
+                continue
+            for mm in range(ntot):
+                _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2)
+        # stage 1 (or, without a cascade, the whole score) of every window
+        ns = 0
+        for n in range(nw):
+            m0 = starts[o0 + n]
+            acc = np.float32(0.0)
+            for br in range(nbr):
+                if cascade and not is1[br]:
+                    continue
+                if bstride == 1:
+                    wv = Wf[br]
+                    gv = Gf[br, m0 * blen:(m0 + nba) * blen]
+                    for j in range(nba * blen):
+                        acc += wv[j] * gv[j]
+                else:
+                    for ba in range(nba):
+                        m = m0 + ba * bstride
+                        for j in range(blen):
+                            acc += W[br, ba, j] * G[br, m, j]
+            if cascade and acc + b < t1:
+                out[o0 + n] = -np.inf
+                continue
+            if not cascade:
+                out[o0 + n] = acc + b
+                continue
+            surv[ns] = n
+            part[ns] = acc
+            ns += 1
+        if ns == 0:
+            continue
+        # the cells the survivors need, in contiguous runs per cell row
+        for m in range(ncols):
+            mark[m] = False
+        for s in range(ns):
+            m0 = starts[o0 + surv[s]]
+            for dv in range(span + block - 1):
+                mark[(m0 + dv) % ncols] = True
+        for uu in range(ncr):
+            if need_row[uu]:
+                continue
+            m = 0
+            while m < ncols:
+                if not mark[m]:
+                    m += 1
+                    continue
+                ma = m
+                while m < ncols and mark[m]:
+                    m += 1
+                _cell_run(S, cells2, cn, uu, ra[uu], rb[uu], edges, ma, m, ncols, block, k, refl, band)
+        # the blocks the survivors need, block row by block row (a plain sweep over the marked block columns)
+        for mm in range(ntot):
+            bmark[mm] = False
+        for s in range(ns):
+            m0 = starts[o0 + surv[s]]
+            for ba in range(nba):
+                bmark[m0 + ba * bstride] = True
+        for br in range(nbr):
+            if is1[br]:
+                continue
+            for mm in range(ntot):
+                if bmark[mm]:
+                    _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2)
+        for s in range(ns):
+            n = surv[s]
+            m0 = starts[o0 + n]
+            acc = part[s]
+            for br in range(nbr):
+                if is1[br]:
+                    continue
+                if bstride != 1:
+                    for ba in range(nba):
+                        m = m0 + ba * bstride
+                        for j in range(blen):
+                            acc += W[br, ba, j] * G[br, m, j]
+                else:
+                    wv = Wf[br]
+                    gv = Gf[br, m0 * blen:(m0 + nba) * blen]
+                    for j in range(nba * blen):
+                        acc += wv[j] * gv[j]
+            out[o0 + n] = acc + b
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def hog_scores(S, windows, ncr, nca, block, stride, clip, eps, w, b):
+    """Linear scores ``hog_windows(S, windows, …) @ w + b`` (float64 ``(M,)``) without the descriptor matrix: each
+    window's cells (:func:`_cells`), and per block its L2 norm from the cells' squared norms, the clipped values'
+    dot product with the block's slice of ``w`` and their second norm in one pass, the block's term that dot
+    product over the second norm (L2-Hys, ``clip`` < 1) or the L2-scaled dot product (``clip`` ≥ 1). The same
+    values as the descriptor route up to float rounding (float64 throughout here)."""
+    k = S.shape[2]
+    nbr = (ncr - block) // stride + 1
+    nba = (nca - block) // stride + 1
+    blen = block * block * k
+    out = np.empty(windows.shape[0], np.float64)
+    cells = np.zeros((ncr, nca, k), np.float64)
+    cn = np.zeros((ncr, nca), np.float64)
+    e2 = eps * eps
+    for m in range(windows.shape[0]):
+        _cells(S, windows[m], ncr, nca, True, cells)
+        for u in range(ncr):
+            for v in range(nca):
+                q = 0.0
+                for c in range(k):
+                    q += cells[u, v, c] * cells[u, v, c]
+                cn[u, v] = q
+        acc = 0.0
+        o = 0
+        for br in range(nbr):
+            for ba in range(nba):
+                s1 = 0.0
+                for u in range(block):
+                    for v in range(block):
+                        s1 += cn[br * stride + u, ba * stride + v]
+                sc = 1.0 / math.sqrt(s1 + e2)
+                d = 0.0
+                s2 = 0.0
+                j = o
+                for u in range(block):
+                    for v in range(block):
+                        cell = cells[br * stride + u, ba * stride + v]
+                        if clip < 1.0:
+                            for c in range(k):
+                                t = min(cell[c] * sc, clip)
+                                d += t * w[j + c]
+                                s2 += t * t
+                        else:
+                            for c in range(k):
+                                d += cell[c] * w[j + c]
+                        j += k
+                if clip < 1.0:
+                    acc += d / math.sqrt(s2 + e2)
+                else:
+                    acc += d * sc
+                o += blen
+        out[m] = acc + b
+    return out
