@@ -262,9 +262,17 @@ def rim_table(D: Path, lines: list[str]):
               "Fit RMS: residual of the inlier edge points to the fitted circle.", "",
               "Blind-disc centre: the centre of the separately fitted circle of the camera's own reflection (the blind "
               "disc), which lies on the mirror axis — an independent check of the rim centre.", "",
+              "Scene extent: where the tangential texture of the mirrored scene ends (the rim is searched from just "
+              "inside it outwards; on pyomniunwarp v0.1 the mirror's outer zone reflects the black housing, so the "
+              "rim lies ~10 % beyond it).", "",
+              "Rule: how the rim was chosen — 'blank outside' (the outermost consistent circle whose outside is plain "
+              "out to the frame's edge: black housing or background), 'scene' (a housing, bevel or textured surround "
+              "shows outside the mirror: the innermost consistent circle beyond the scene), 'texture' (no textured "
+              "scene).", "",
               "| frames | centre found | reference centre | centre err px | blind-disc centre (dist to rim centre) | "
-              "r_max | reference r | r err % | r_min | fit RMS px | rim inliers | centre ≤ 5 px | r ≤ 2 % |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "scene extent | rule | r_max | reference r | r err % | r_min | fit RMS px | rim inliers | centre ≤ 5 px | "
+              "r ≤ 2 % |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, p, c, why, ref in cases:
         img = rim.mean_frame(p)
         det = rim.detect_rim(img)
@@ -281,7 +289,9 @@ def rim_table(D: Path, lines: list[str]):
                                       f"({math.hypot(bd[0] - det['centre'][0], bd[1] - det['centre'][1]):.1f})")
         rerr = 100 * (det['r_max'] - rr) / rr
         lines.append(f"| {name} | ({det['centre'][0]:.1f}, {det['centre'][1]:.1f}) | "
-                     f"{'(%.1f, %.1f)' % c if c else '–'} ({why}) | {dc:.2f} | {bds} | {det['r_max']:.1f} | {rr:.1f} "
+                     f"{'(%.1f, %.1f)' % c if c else '–'} ({why}) | {dc:.2f} | {bds} | {det['scene_radius']:.1f} | "
+                     f"{det.get('rim_rule', '')} | "
+                     f"{det['r_max']:.1f} | {rr:.1f} "
                      f"({rwhy}) | {rerr:+.2f} | {det['r_min']:.1f} | "
                      f"{det['rim_fit_rms_px']:.2f} | {det['rim_inlier_fraction']:.2f} | "
                      f"{'–' if not c else ('yes' if dc <= 5 else 'no')} | {'yes' if abs(rerr) <= 2 else 'no'} |")
