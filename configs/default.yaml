@@ -68,6 +68,9 @@ extract_features:  # Positive and negative training windows and the descriptor c
   width_jitter: 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
   colour_gradients: true  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
   min_person_visible: 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
+  augment: false  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
+  augment_copies: 1  # augmented copies of each training frame (when augment is on)
+  augment_negatives: 0.5  # random negatives drawn on each augmented copy, as a share of negatives_per_frame
   size_correction: radial  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.
@@ -83,7 +86,7 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
 detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.
   method: ram-hog  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
   model: ''  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
-  threshold: 0.1  # minimum Platt posterior of a detection written to the CSV (the tail feeds the tracker's low-score association and AP's ranking; people counts and P/R use evaluate.operating_threshold)
+  threshold: 0.01  # minimum Platt posterior of a detection written to the CSV (= floor_prob; a 0.1 cut truncated the ranked list and so AP: held-out visible AP50 0.60 at 0.1, 0.68 at 0.01; the tail feeds AP's ranking and the tracker's low-score association; people counts and P/R use evaluate.operating_threshold)
   overlay_threshold: 0.5  # detections drawn on --overlay videos have at least this posterior
   nms_iou: 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
   scale_steps: 1  # extra window scales on each side of the model-given size (± one step by default)

@@ -199,6 +199,61 @@ def synthetic_table(lines: list[str]):
     lines.append("")
 
 
+def synth_boards_table(lines: list[str], seeds=range(10), counts=(20, 30)):
+    """The Must-show protocol itself: ``omnitrack synth --preset boards --boards N`` (1024 px, 9x6 boards: the
+    config below), the rendered set's exact corners plus N(0, 0.2²) noise per coordinate, both models fitted, the
+    ray error against the rendered set's true camera.yaml over the whole annulus."""
+    import subprocess
+    import sys
+    import tempfile
+
+    from omnitrack.camera import load
+    from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, synthetic
+    from omnitrack.camera.calibrate.corners import CornerSet, View
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    cfg = CalibrateConfig()
+    lines += ["## Synthetic boards from `omnitrack synth --preset boards` (σ = 0.2 px per coordinate)", "",
+              "Command per seed: `omnitrack --config C synth OUT --preset boards --boards N --seed S` with C = "
+              "`synth: {size: 1024, board_pattern: [9, 6]}` (true camera: the hyperbolic preset, Mei ξ 0.85, annulus "
+              "39–492 px). The renderer's protocol (omnitrack/synth/boards.py): board centres stratified over the "
+              "annulus, each board spanning 45–75° of the view, tilted up to 65°, every 4th view near the rim "
+              "(partly outside the image). Corners: the exact projections in corners.json (views with ≥ 6 corners) "
+              "plus noise seeded by S + 1000. Ray error over every 4th annulus pixel after the best global rotation.",
+              "", "| boards | seed | corners | mei RMS px | mei ray RMS deg (max) | scaramuzza RMS px | "
+              "scaramuzza ray RMS deg (max) |", "|---|---|---|---|---|---|---|"]
+    summary: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        conf = Path(tmp) / "c.yaml"
+        conf.write_text("synth:\n  size: 1024\n  board_pattern: [9, 6]\n")
+        for n in counts:
+            for seed in seeds:
+                d = Path(tmp) / f"b{n}_{seed}"
+                subprocess.run([sys.executable, "-m", "omnitrack", "-q", "--config", str(conf), "synth", str(d),
+                                "--preset", "boards", "--boards", str(n), "--seed", str(seed)], check=True)
+                true = load(d / "boards" / "camera.yaml")
+                cj = json.loads((d / "boards" / "corners.json").read_text())
+                rng = np.random.default_rng(seed + 1000)
+                views = [View(v["image"], np.array(v["image_points"]) + rng.normal(scale=0.2, size=(len(v["image_points"]), 2)),
+                              np.array(v["object_points"], float)) for v in cj["views"] if len(v["image_points"]) >= 6]
+                cs = CornerSet(tuple(cj["image_size"]), views)
+                row = [str(n), str(seed), str(sum(len(v.image_points) for v in views))]
+                for model in ("mei", "scaramuzza"):
+                    f = fit_mei(cs, cfg, False) if model == "mei" else fit_scaramuzza(cs, cfg)
+                    mx, rms = synthetic.ray_error_deg(true, f.camera)
+                    summary.setdefault((n, model), []).append(rms)
+                    row += [f"{f.rms:.4f}", f"{rms:.4f} ({mx:.4f})"]
+                lines.append("| " + " | ".join(row) + " |")
+                print(lines[-1], flush=True)
+    lines += ["", "| boards | model | seeds | ray err RMS deg: median | mean | max | seeds < 0.05° |",
+              "|---|---|---|---|---|---|---|"]
+    for (n, model), v in summary.items():
+        v = np.array(v)
+        lines.append(f"| {n} | {model} | {len(v)} | {np.median(v):.4f} | {v.mean():.4f} | {v.max():.4f} | "
+                     f"{int((v < 0.05).sum())}/{len(v)} |")
+    lines.append("")
+
+
 def xi_profile_rows(cs, fit) -> list[str]:
     """The same corners with ξ fixed at 1 (parabolic mirror): its RMS and how far its rays are from the free fit's
     over the radii the boards cover (ξ, f and k1 are coupled: nearly the same ray map for different ξ)."""
@@ -308,6 +363,7 @@ def main(argv=None):
     lines = ["# omnitrack calibrate — issue #4 figures", ""]
     reference_table(a.data, lines)
     synthetic_table(lines)
+    synth_boards_table(lines)
     rim_table(a.data, lines)
     if not a.skip_detection:
         detection_table(a.data, lines)

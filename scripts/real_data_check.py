@@ -18,7 +18,7 @@ Frames and cameras (one camera per image, none fitted on the frame it is scored 
   mount at a guessed height (no ground truth: one person's legs; only the detection count is reported).
 
 Scores: ``omnitrack.evaluate`` AP50 with polar-box IoU and with rotated-box IoU, and precision / recall / TP / FP at
-the operating threshold (the detect config's ``threshold`` unless ``--threshold``). Overlays (green = detections at
+the operating threshold (``evaluate.operating_threshold`` unless ``--threshold``). Overlays (green = detections at
 the threshold, red = ground truth) go to ``OUT/<frame>.png``; a summary to ``OUT/summary.json``.
 """
 

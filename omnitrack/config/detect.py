@@ -17,7 +17,7 @@ class DetectConfig:
 
     method: str = "ram-hog"  # ram-hog | ram-haar | ram-gradcode | unwrap-hog (baseline)
     model: str = ""  # models/<name>/ in the workspace, or a path; empty = the default model shipped in the package
-    threshold: float = 0.1  # minimum Platt posterior of a detection written to the CSV (the tail feeds the tracker's low-score association and AP's ranking; people counts and P/R use evaluate.operating_threshold)
+    threshold: float = 0.01  # minimum Platt posterior of a detection written to the CSV (= floor_prob; a 0.1 cut truncated the ranked list and so AP: held-out visible AP50 0.60 at 0.1, 0.68 at 0.01; the tail feeds AP's ranking and the tracker's low-score association; people counts and P/R use evaluate.operating_threshold)
     overlay_threshold: float = 0.5  # detections drawn on --overlay videos have at least this posterior
     nms_iou: float = 0.4  # polar-box IoU above which the weaker of two detections is suppressed (wraps at 2π)
     scale_steps: int = 1  # extra window scales on each side of the model-given size (± one step by default)

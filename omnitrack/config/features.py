@@ -35,6 +35,9 @@ class FeaturesConfig:
     width_jitter: float = 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
     colour_gradients: bool = True  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
     min_person_visible: float = 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
+    augment: bool = False  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
+    augment_copies: int = 1  # augmented copies of each training frame (when augment is on)
+    augment_negatives: float = 0.5  # random negatives drawn on each augmented copy, as a share of negatives_per_frame
     size_correction: str = "radial"  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
     def __post_init__(self):
@@ -58,6 +61,11 @@ class FeaturesConfig:
         if self.size_correction not in ("radial", "global", "off"):
             raise ConfigError(f"config key 'extract_features.size_correction': {self.size_correction!r} is not one "
                               f"of radial, global, off")
+        if self.augment_copies < 0:
+            raise ConfigError(f"config key 'extract_features.augment_copies': {self.augment_copies} must be >= 0")
+        if not 0.0 <= self.augment_negatives <= 4.0:
+            raise ConfigError(f"config key 'extract_features.augment_negatives': {self.augment_negatives} not in "
+                              f"[0, 4]; give e.g. 0.5 (half of negatives_per_frame per augmented copy)")
         if self.frame_step < 1:
             raise ConfigError(f"config key 'extract_features.frame_step': {self.frame_step} must be >= 1")
 

@@ -18,6 +18,8 @@ from .sizes import SizeModel, clip_boxes, radial_coordinate
 TWO_PI = 2.0 * math.pi
 
 KIND_POSITIVE, KIND_JITTER, KIND_NEGATIVE, KIND_HARD = 0, 1, 2, 3
+KIND_AUG_POSITIVE, KIND_AUG_NEGATIVE = 4, 5  # positives (with jitter) / random negatives of augmented frame copies
+POSITIVE_KINDS = (KIND_POSITIVE, KIND_JITTER, KIND_AUG_POSITIVE)
 
 
 def make_extractor(spec: DescriptorSpec, cam, sizes: SizeModel, scale_steps: int, scale_step: float):
@@ -165,10 +167,17 @@ def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
     flip = bool(p["polarity_flip"]) and spec.descriptor not in RAM_DESCRIPTORS and \
         str(seq.get("modality") or "").startswith("thermal")
     Xs, ys, kinds, frames, boxes = [], [], [], [], []
+    n_aug = int(p.get("augment_copies") or 0)
+    if n_aug:
+        from . import augment
+
+        # its own stream, so the unaugmented samples are the same draws as with augmentation off
+        arng = np.random.default_rng([seed, 0xA06])
+        n_aug_neg = int(round(float(p.get("augment_negatives", 0.5)) * p["negatives_per_frame"]))
 
     def add(X, kind, fidx, b):
         Xs.append(X)
-        ys.append(np.full(len(X), 1 if kind in (KIND_POSITIVE, KIND_JITTER) else -1, np.int8))
+        ys.append(np.full(len(X), 1 if kind in POSITIVE_KINDS else -1, np.int8))
         kinds.append(np.full(len(X), kind, np.int8))
         frames.append(np.full(len(X), fidx, np.int32))
         boxes.append(np.asarray(b, float).reshape(-1, 4))
@@ -201,6 +210,20 @@ def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
                         add(ex.describe(S, jit, mirror), KIND_JITTER, fr.index, jit)
             if vi == 0 and len(neg):
                 add(ex.describe(S, neg, False), KIND_NEGATIVE, fr.index, neg)
+        for _ in range(n_aug):
+            t = augment.draw(arng, augment.is_colour(fr.image))
+            pm = None
+            if t["texture"] is not None and len(people):  # floor texture around the people, not on them
+                pm = augment.people_mask(cam.image_size, cam.centre, people)
+            S = ex.integral(gray_of(augment.apply(fr.image, t, pm), spec))
+            if len(pos):
+                jit = jittered(arng, pos, p["jitter"], float(p.get("width_jitter", 0.0)))
+                b = np.concatenate([pos, jit]) if len(jit) else pos
+                for mirror in (False, True):
+                    add(ex.describe(S, b, mirror), KIND_AUG_POSITIVE, fr.index, b)
+            aneg = random_negatives(arng, sizes, spec, people, n_aug_neg, 1.0 / smax, smax) if n_aug_neg else []
+            if len(aneg):
+                add(ex.describe(S, aneg, False), KIND_AUG_NEGATIVE, fr.index, aneg)
     if not Xs:
         return {"X": np.zeros((0, spec_dim(spec, ex)), np.float32), "y": np.zeros(0, np.int8),
                 "kind": np.zeros(0, np.int8), "frame": np.zeros(0, np.int32), "box": np.zeros((0, 4)),

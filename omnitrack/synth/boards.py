@@ -1,7 +1,7 @@
 """Checkerboard calibration sets rendered through a camera, with the exact corners and poses.
 
 Each view puts a planar board (``pattern`` inner corners, ``square`` metres, white margin) somewhere in the camera's
-field of view facing the camera within ±40°; about a quarter of the views sit near the mirror rim so that part of
+field of view (stratified over the annulus, close and tilted up to 55°: see :func:`random_board_pose`); about a quarter of the views sit near the mirror rim so that part of
 the board falls outside the image. Rendering is 2×2 supersampled so edges are anti-aliased (detectable by
 ``cv2.findChessboardCornersSB``).
 
@@ -24,6 +24,10 @@ from ..workspace import header, write_json
 from . import appearance, scene as S
 from .render import RayTable, camera_origin, camera_rotation, render_tables, world_to_camera
 
+FIELD = (0.03, 0.97)  # board centres from 3 % to 97 % of the annulus's angle range (the blind disc to the rim)
+SPAN_DEG = (45.0, 75.0)  # angle the board's longer side subtends at the camera
+TILT_MAX_DEG = 65.0  # board normal up to this far from the line of sight
+
 
 def board_corners(pattern, square) -> np.ndarray:
     cols, rows = pattern
@@ -45,29 +49,37 @@ def _rodrigues(R: np.ndarray) -> np.ndarray:
     return v / (2 * math.sin(a)) * a
 
 
-def random_board_pose(rng, camera, pattern, square, near_rim: bool):
-    """World-frame board pose: (centre, axes rows ex, ey, n), with n facing the camera."""
+def random_board_pose(rng, camera, pattern, square, near_rim: bool, u: float | None = None):
+    """World-frame board pose: (centre, axes rows ex, ey, n), with n facing the camera within ``TILT_MAX_DEG``.
+
+    A calibration protocol rather than a random scatter: ``u`` in [0, 1) places the board centre along the field
+    (angle from the axis, from just outside the blind disc to just inside the rim; the caller stratifies ``u``
+    so the views cover the whole annulus), the distance makes the board span ``SPAN_DEG`` of the view (close
+    boards constrain the ray map; far ones mostly the pose), and the tilt goes up to ``TILT_MAX_DEG`` (tilted
+    boards separate focal length, mirror parameter and distortion, which fronto-parallel ones let trade off)."""
     a_min = float(np.asarray(camera.ray_angle(np.array([max(camera.annulus[0], 1.0)]))).ravel()[0])
     a_max = float(np.asarray(camera.ray_angle(np.array([camera.annulus[1]]))).ravel()[0])
-    lo = a_min + 0.25 * (a_max - a_min)
-    hi = a_max - 0.12 * (a_max - a_min)
-    ang = rng.uniform(a_max - 0.1 * (a_max - a_min), a_max) if near_rim else rng.uniform(lo, hi)
+    span = a_max - a_min
+    if near_rim:
+        ang = rng.uniform(a_max - 0.08 * span, a_max)
+    else:
+        u = rng.uniform() if u is None else float(u)
+        ang = a_min + span * (FIELD[0] + (FIELD[1] - FIELD[0]) * u)
     az = rng.uniform(0, 2 * math.pi)
     d_cam = np.array([math.sin(ang) * math.cos(az), math.sin(ang) * math.sin(az), math.cos(ang)])
     R = camera_rotation(camera.mount)
     d = R @ d_cam
     size = max(pattern) * square
-    dist = rng.uniform(1.1, 2.2) * size / 0.45 * 0.6
+    dist = size / (2 * math.tan(math.radians(rng.uniform(*SPAN_DEG)) / 2))
     c = camera_origin(camera) + d * dist
     n = -d  # faces the camera
-    # tilt the normal by up to 40°
-    tilt = rng.uniform(0, math.radians(40))
+    tilt = rng.uniform(0, math.radians(TILT_MAX_DEG))
     ref = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    u = np.cross(n, ref)
-    u /= np.linalg.norm(u)
-    v = np.cross(n, u)
+    u_ax = np.cross(n, ref)
+    u_ax /= np.linalg.norm(u_ax)
+    v_ax = np.cross(n, u_ax)
     phi = rng.uniform(0, 2 * math.pi)
-    t_axis = math.cos(phi) * u + math.sin(phi) * v
+    t_axis = math.cos(phi) * u_ax + math.sin(phi) * v_ax
     n = n * math.cos(tilt) + t_axis * math.sin(tilt)
     n /= np.linalg.norm(n)
     ex = np.cross(n, ref)
@@ -100,9 +112,13 @@ def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Pat
     obj_pts = board_corners(pattern, square)
     views, cviews = [], []
     R_wc = camera_rotation(camera.mount)
+    n_inner = sum(1 for v in range(n_views) if v % 4 != 3)
+    strata = (rng.permutation(n_inner) + rng.uniform(size=n_inner)) / max(n_inner, 1)
+    k = 0
     for v in range(n_views):
         near_rim = v % 4 == 3
-        c, axes = random_board_pose(rng, camera, pattern, square, near_rim)
+        c, axes = random_board_pose(rng, camera, pattern, square, near_rim, None if near_rim else strata[k])
+        k += 0 if near_rim else 1
         mat = S.Material((0.04, 0.04, 0.04), (0.93, 0.93, 0.93), K.TEX_BOARD, square, 0.0,
                          extra=(float(nxs), float(nys)))
         prim = S.box(c, (nxs * square / 2 + margin, nys * square / 2 + margin, 0.002), mat, axes=axes)
