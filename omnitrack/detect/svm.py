@@ -180,12 +180,17 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
             yho = np.concatenate([yho, -np.ones(int(to_hold.sum()), np.int8)])
             Xtr = np.concatenate([Xtr, Xh[~to_hold]])
             ytr = np.concatenate([ytr, -np.ones(int((~to_hold).sum()), np.int8)])
-        if rnd == hard_negative_rounds:  # C by cross-validation on the final training set
+        final = rnd == hard_negative_rounds
+        if final:  # C by cross-validation on the final training set
             C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed)
         w, b = _fit_svc(Xtr, ytr, C, seed)
-        rounds.append({"round": rnd, "C": C, "cv_ap": cv, "hard_negatives": n_hard,
+        rounds.append({"round": rnd, "C": C, "cv_ap": cv if final else None, "hard_negatives": n_hard,
                        "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})
-        log.info("round %d: %d hard negatives, C=%g, CV AP %s", rnd, n_hard, C, cv)
+        if final:
+            log.info("round %d: %d hard negatives, C=%g, CV AP %s", rnd, n_hard, C, cv)
+        else:  # an intermediate round keeps the current C and is not cross-validated
+            log.info("round %d: %d hard negatives, C=%g kept (no cross-validation in intermediate rounds)", rnd,
+                     n_hard, C)
     f_ho = Xho @ w + b
     A, B = fit_platt(f_ho, yho)
     report = {"C": C, "rounds": rounds, "cv_ap": rounds[-1]["cv_ap"][repr(float(C))],
