@@ -157,6 +157,7 @@ track:
   extend_tracks: true  # extend every track backwards from its first frame through detections
   extend_forward: true  # ... and forwards from its last frame
   extend_min_prob: 0.2  # lowest detection prob an extension takes (never starts a track)
+  extend_gap_prob: 0.3  # lowest prob an extension takes right after a missed frame (gap interpolated)
   extend_misses: 8  # an extension stops after this many frames in a row without a detection
   extend_velocity_rows: 5  # rows of the track's end used for the extension's velocity
   extend_velocity_smoothing: 0.3  # EMA weight of a newly associated detection's velocity

@@ -74,6 +74,9 @@ class TrackConfig:
     extend_tracks: bool = True           # extend every track backwards from its first frame through detections
     extend_forward: bool = True          # ... and forwards from its last frame
     extend_min_prob: float = 0.2         # lowest detection prob an extension takes (never starts a track)
+    extend_gap_prob: float = 0.3         # lowest prob an extension takes right after a missed frame (gap interpolated)
+                                         # (off-path fills to weak detections were most offline FP / IDSW; on the
+                                         # tuning draws seed 101 / 303 IDF1 +0.00…+0.08 vs 0.2; 0.5 was worse)
     extend_misses: int = 8               # an extension stops after this many frames in a row without a detection
     extend_velocity_rows: int = 5        # rows of the track's end used for the extension's velocity
     extend_velocity_smoothing: float = 0.3  # EMA weight of a newly associated detection's velocity
@@ -115,7 +118,7 @@ class TrackConfig:
                 bad(k, getattr(self, k), "a value > 0")
         for k in ("min_prob", "birth_prob", "neff_low", "resample_neff", "lik_low", "velocity_damping", "size_smoothing",
                   "iou_threshold", "mix_cv", "mix_rw", "mix_stop", "appearance_min",
-                  "appearance_seen", "extend_min_prob", "extend_velocity_smoothing", "seed_mean_prob"):
+                  "appearance_seen", "extend_min_prob", "extend_gap_prob", "extend_velocity_smoothing", "seed_mean_prob"):
             if not 0 <= getattr(self, k) <= 1:
                 bad(k, getattr(self, k), "a value in [0, 1]")
         if abs(self.mix_cv + self.mix_rw + self.mix_stop - 1.0) > 1e-6:

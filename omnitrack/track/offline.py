@@ -8,7 +8,8 @@ order; ``--tracker kalman-xy`` runs none of them, so it stays the plain online b
   *forwards* from its last one, by running a constant-velocity motion model (image-plane velocity of the box centre,
   estimated from the track's own first / last rows) away from the track and associating, frame by frame, the
   closest unclaimed detection with prob ≥ ``extend_min_prob`` inside the association gate (normalised distance in
-  person sizes, as the tracker's cost, widening by ``gate_growth`` per missed frame). It stops after
+  person sizes, as the tracker's cost, widening by ``gate_growth`` per missed frame); right after missed frames
+  (whose gap is then interpolated) only a detection with prob ≥ ``extend_gap_prob`` is taken. It stops after
   ``extend_misses`` frames in a row without one; frames between two associated detections are interpolated, frames
   after the last one are not output. A detection already explained by another track's box in that frame (polar IoU
   ≥ 0.3) is claimed and never taken, so an extension cannot duplicate a person. So low-score detections recover
@@ -129,7 +130,9 @@ def _extend_one(rows, direction, det_by_frame, claimed, cfg, centre, frame_range
         hit = None
         if cand is not None:
             cb, cp = cand
-            ok = cp >= cfg.extend_min_prob
+            # after missed frames the hit's gap gets interpolated: a weak detection there is too little evidence
+            # that the person is still on the predicted path (off-path fills were most of the extension's FP)
+            ok = cp >= (cfg.extend_min_prob if k <= 1 else max(cfg.extend_min_prob, cfg.extend_gap_prob))
             taken = claimed.get(f)
             if taken is not None and len(taken) and ok.any():
                 ok &= _polar_iou(cb, np.asarray(taken)).max(axis=1) < _CLAIM_IOU

@@ -68,7 +68,9 @@ def test_extension_follows_the_motion_and_skips_clutter_and_claimed_detections()
     track = _tracks([(f, 1, 1.0 + 0.02 * f, 250.0) for f in range(10, 30)] + [(5, 2, 1.0 + 0.02 * 5, 250.0)])
     rows = [(f, 1.0 + 0.02 * f, 250.0, 0.25) for f in range(10) if f != 5]
     rows += [(f, 1.0 + 0.02 * f, 250.0 + 240.0, 0.9) for f in range(10)]  # clutter, radially 3 lengths away
-    cfg = TrackConfig(extend_misses=3, extend_forward=False)
+    # extend_gap_prob = 0.2: the weak detection after the claimed frame 5 may end that one-frame gap (the default
+    # 0.3 stops there: tests/track/test_tuning_extension.py)
+    cfg = TrackConfig(extend_misses=3, extend_forward=False, extend_gap_prob=0.2)
     out = extend_tracks(track, _dets(rows), cfg, CENTRE, n_frames=30)
     one = out[out["track_id"] == 1]
     assert sorted(one["frame"].tolist()) == list(range(30))  # frame 5 interpolated, not taken from track 2
