@@ -149,6 +149,17 @@ def detection_table(D: Path, lines: list[str]):
     lines += [""] + notes + [""]
 
 
+def ray_summary(lines: list[str], summary: dict):
+    """The per-(boards, model) summary over seeds of the ray errors collected in ``summary``."""
+    lines += ["", "| boards | model | seeds | ray err RMS deg: median | mean | max | seeds < 0.05° |",
+              "|---|---|---|---|---|---|---|"]
+    for (nb, model), v in summary.items():
+        v = np.array(v)
+        lines.append(f"| {nb} | {model} | {len(v)} | {np.median(v):.4f} | {v.mean():.4f} | {v.max():.4f} | "
+                     f"{int((v < 0.05).sum())}/{len(v)} |")
+    lines.append("")
+
+
 def synthetic_table(lines: list[str]):
     from omnitrack.camera import MeiCamera
     from omnitrack.camera.calibrate import bundle, fit_mei, fit_scaramuzza, mei_fit, synthetic
@@ -190,13 +201,7 @@ def synthetic_table(lines: list[str]):
             lines.append(f"| {n_boards} | {seed} | {f.model} | {f.rms:.4f} | {floor:.4f} | {f.rms / floor:.3f} | "
                          f"{rms:.4f} | {mx:.4f} | {rraw:.4f} | {dtruth} |")
             print(lines[-1], flush=True)
-    lines += ["", "| boards | model | seeds | ray err RMS deg: median | mean | max | seeds < 0.05° |",
-              "|---|---|---|---|---|---|---|"]
-    for (nb, model), v in summary.items():
-        v = np.array(v)
-        lines.append(f"| {nb} | {model} | {len(v)} | {np.median(v):.4f} | {v.mean():.4f} | {v.max():.4f} | "
-                     f"{int((v < 0.05).sum())}/{len(v)} |")
-    lines.append("")
+    ray_summary(lines, summary)
 
 
 def synth_boards_table(lines: list[str], seeds=range(10), counts=(20, 30)):
@@ -245,13 +250,7 @@ def synth_boards_table(lines: list[str], seeds=range(10), counts=(20, 30)):
                     row += [f"{f.rms:.4f}", f"{rms:.4f} ({mx:.4f})"]
                 lines.append("| " + " | ".join(row) + " |")
                 print(lines[-1], flush=True)
-    lines += ["", "| boards | model | seeds | ray err RMS deg: median | mean | max | seeds < 0.05° |",
-              "|---|---|---|---|---|---|---|"]
-    for (n, model), v in summary.items():
-        v = np.array(v)
-        lines.append(f"| {n} | {model} | {len(v)} | {np.median(v):.4f} | {v.mean():.4f} | {v.max():.4f} | "
-                     f"{int((v < 0.05).sum())}/{len(v)} |")
-    lines.append("")
+    ray_summary(lines, summary)
 
 
 def xi_profile_rows(cs, fit) -> list[str]:

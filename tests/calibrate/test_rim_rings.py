@@ -73,8 +73,7 @@ def test_choose_rim_rules():
 def test_pyomniunwarp_v01_rim_is_the_mirror_edge(shared_data):
     """v0.1: the author unwarps with Rmax = 540 px; the bevel's outer edge (~608 px) is not the rim."""
     path = shared_data / "pyomniunwarp-catadioptric/v0.1/example.jpg"
-    if not path.exists():
-        pytest.skip(f"the reference data has no pyomniunwarp v0.1 frame at {path} (a partial copy of ../shared/data)")
+    assert path.exists(), f"the reference data at {shared_data} is incomplete: no pyomniunwarp v0.1 frame at {path}"
     det = rim.detect_rim(rim.mean_frame(path))
     assert abs(det["r_max"] - 540.0) / 540.0 < 0.02
     assert det["disc_centre"] is not None

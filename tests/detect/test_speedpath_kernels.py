@@ -9,20 +9,12 @@ import numpy as np
 import pytest
 
 from omnitrack.kernels import ram as K
-from tests.features.test_ram_kernels import donut_image, integral_of, lattice, naive_hog, naive_window_cells
+from tests.features.test_ram_kernels import (donut_image, hog_scan_setup, integral_of, lattice, naive_hog,
+                                         naive_window_cells)
 
 
 def _rows_setup(block_stride, flip_r, seed=3):
-    img = donut_image(seed=seed)
-    lat = lattice()
-    S = integral_of(img, lat)
-    ncr, nca, block, clip, k = 8, 4, 2, 0.2, 9
-    nbr = (ncr - block) // block_stride + 1
-    nba = (nca - block) // block_stride + 1
-    blen = block * block * k
-    rng = np.random.default_rng(seed + 10)
-    W = rng.normal(size=(nbr, nba, blen)).astype(np.float32)
-    b = np.float32(0.3)
+    S, lat, ncr, nca, block, clip, k, nbr, nba, blen, W, b = hog_scan_setup(seed, seed + 10, block_stride)
     # rows of different widths (fractional column edges, 13 and 7 of 48 bins), one reaching past the outer ring,
     # one starting inside the inner edge; angular steps 1 and 2 (so some columns start no window)
     rows = np.array([[2, 11, 13, 1], [0, 6, 7, 2], [5, 14, 20, 1], [-1, 5, 48, 2]], np.int64)

@@ -398,6 +398,19 @@ def test_fractional_windows_reduce_to_integer_ones_and_rotate():
     np.testing.assert_allclose(ex.describe_windows(ex.integral(rot), frac90), ex.describe_windows(S, frac), atol=1e-6)
 
 
+def hog_scan_setup(img_seed: int, w_seed: int, block_stride: int):
+    """The integral of a random donut frame and random SVM weights for an 8 × 4-cell, 2 × 2-block window →
+    (S, lattice, ncr, nca, block, clip, k, nbr, nba, blen, W, b)."""
+    lat = lattice()
+    S = integral_of(donut_image(seed=img_seed), lat)
+    ncr, nca, block, clip, k = 8, 4, 2, 0.2, 9
+    nbr = (ncr - block) // block_stride + 1
+    nba = (nca - block) // block_stride + 1
+    blen = block * block * k
+    W = np.random.default_rng(w_seed).normal(size=(nbr, nba, blen)).astype(np.float32)
+    return S, lat, ncr, nca, block, clip, k, nbr, nba, blen, W, np.float32(0.3)
+
+
 @pytest.mark.parametrize("flip_r", [0, 1])
 @pytest.mark.parametrize("block_stride", [1, 2])
 def test_scan_row_cascade_equals_per_window_descriptors(flip_r, block_stride):
@@ -405,16 +418,7 @@ def test_scan_row_cascade_equals_per_window_descriptors(flip_r, block_stride):
     that pass, orientation bins reflected on a radial flip, columns wrapping at θ = 0): each passing window scores
     as its descriptor from :func:`hog_windows` dotted with the weights, and exactly the windows whose stage-1
     partial score is below the threshold are rejected."""
-    img = donut_image(seed=4)
-    lat = lattice()
-    S = integral_of(img, lat)
-    ncr, nca, block, clip, k = 8, 4, 2, 0.2, 9
-    nbr = (ncr - block) // block_stride + 1
-    nba = (nca - block) // block_stride + 1
-    blen = block * block * k
-    rng = np.random.default_rng(9)
-    W = rng.normal(size=(nbr, nba, blen)).astype(np.float32)
-    b = np.float32(0.3)
+    S, lat, ncr, nca, block, clip, k, nbr, nba, blen, W, b = hog_scan_setup(4, 9, block_stride)
     i0, i1, ncols = 2, 11, 13  # 13 columns of 48 bins: fractional column edges
     starts = np.arange(0, ncols, 1, dtype=np.int64)
     win = np.zeros((ncols, 7), np.int64)
