@@ -6,6 +6,13 @@ of :func:`omnitrack.evaluate.tracking.clear_counts` (TrackEval's: keep the previ
 similarity passes the threshold, Hungarian otherwise) and classifies every identity switch by where its ground-truth
 person is: *at the seam* when, at the switch frame, the person is within ``max_angle_deg`` of θ = 0, or when the
 person crossed θ = 0 since it was last matched (a track lost at the seam and re-acquired after it).
+
+A switch *at* the seam is not necessarily *caused* by it: two people crossing paths near θ = 0 swap ids for the
+same reason they would anywhere. :func:`seam_caused_switches` separates the two by moving the seam: it tracks the
+same detections rotated by an angle (so the physical θ = 0 region no longer lies on the tracker's cut), rotates the
+ground truth alike, and counts the seam switches of the original run that the rotated run does not make (same frame,
+same person). A tracker whose output is equivariant under rotation (the polar particle filter's is, to rounding)
+has none by construction; the function also reports whether the two runs' tracks agree up to the rotation.
 """
 
 from __future__ import annotations
@@ -80,4 +87,52 @@ def seam_switches(gt, tr, centre, kind: str = "polar", max_angle_deg: float = 10
     return {"IDSW": len(events), "IDSW_seam": sum(e["seam"] for e in events), "events": events}
 
 
-__all__ = ["seam_switches"]
+def rotate_detections(det: np.ndarray, angle: float, centre) -> np.ndarray:
+    """A detections / tracks table (DESIGN §4 columns ``theta, r_in, r_out, x, y``) rotated by ``angle`` about
+    ``centre``: θ + angle (wrapped), the box centre x, y moved with it."""
+    out = det.copy()
+    out["theta"] = np.mod(det["theta"] + angle, TWO_PI)
+    cx, cy = float(centre[0]), float(centre[1])
+    c, s_ = math.cos(angle), math.sin(angle)
+    dx, dy = det["x"] - cx, det["y"] - cy
+    out["x"] = cx + c * dx - s_ * dy
+    out["y"] = cy + s_ * dx + c * dy
+    return out
+
+
+def rotate_boxes(seq, angle: float, centre):
+    """A :class:`~omnitrack.io.external.BoxSequence` rotated by ``angle`` about ``centre`` (polar boxes)."""
+    from dataclasses import replace
+
+    b = seq.boxes_as("polar", centre).copy() if len(seq) else np.zeros((0, 4))
+    b[:, 0] = np.mod(b[:, 0] + angle, TWO_PI)
+    return replace(seq, kind="polar", boxes=b, centre=tuple(centre))
+
+
+def seam_caused_switches(gt, detections: np.ndarray, track, centre, angle: float = math.pi,
+                         max_angle_deg: float = 10.0, n_frames: int | None = None, min_visibility: float = 0.0,
+                         threshold: float = 0.5) -> dict:
+    """Identity switches caused by the seam (see the module docstring). ``track(detections) → tracks table`` runs
+    the tracker under test (detections only: the input is rotated exactly); ``gt`` a BoxSequence of the same
+    sequence. Returns ``{"IDSW", "IDSW_seam", "IDSW_seam_caused", "IDSW_rotated", "equivariant", "events"}`` where
+    ``events`` are the seam-caused switches and ``equivariant`` says the rotated run's tracks are the original
+    ones rotated (same rows, same ids, azimuths within 1e-6 rad)."""
+    from ..io.external import from_tracks_table
+
+    n = n_frames if n_frames is not None else gt.n_frames
+    tr0 = track(detections)
+    tr1 = track(rotate_detections(detections, angle, centre))
+    s0 = seam_switches(gt, from_tracks_table("a", tr0, n, centre), centre, max_angle_deg=max_angle_deg,
+                       n_frames=n, threshold=threshold, min_visibility=min_visibility)
+    s1 = seam_switches(rotate_boxes(gt, angle, centre), from_tracks_table("b", tr1, n, centre), centre,
+                       max_angle_deg=max_angle_deg, n_frames=n, threshold=threshold, min_visibility=min_visibility)
+    rotated = {(e["frame"], e["gt_id"]) for e in s1["events"]}
+    caused = [e for e in s0["events"] if e["seam"] and (e["frame"], e["gt_id"]) not in rotated]
+    eq = len(tr0) == len(tr1) and bool(np.array_equal(tr0["track_id"], tr1["track_id"])) and (
+        len(tr0) == 0 or float(np.max(np.abs(np.mod(tr1["theta"] - tr0["theta"] - angle + math.pi, TWO_PI)
+                                              - math.pi))) < 1e-6)
+    return {"IDSW": s0["IDSW"], "IDSW_seam": s0["IDSW_seam"], "IDSW_seam_caused": len(caused),
+            "IDSW_rotated": s1["IDSW"], "equivariant": eq, "events": caused}
+
+
+__all__ = ["seam_switches", "seam_caused_switches", "rotate_detections", "rotate_boxes"]
