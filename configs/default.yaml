@@ -71,6 +71,8 @@ extract_features:  # Positive and negative training windows and the descriptor c
   augment: false  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
   augment_copies: 1  # augmented copies of each training frame (when augment is on)
   augment_negatives: 0.5  # random negatives drawn on each augmented copy, as a share of negatives_per_frame
+  negative_max_iou: 0.0  # negatives (near-misses and mined windows) may overlap a person up to this polar-box IoU: windows a scan would score as false positives (a person shifted, half a person, two people's gap) are trained on as negatives; 0 = negatives overlap no person at all (default: 0.3 with near_misses 1 raised precision but lowered held-out AP50 over 8 demo-rig test sequences, 0.686 → 0.644)
+  near_misses: 0  # near-miss negatives per positive: its box shifted along the angle or radius, or scaled, to an IoU below negative_max_iou with everyone (only when negative_max_iou > 0)
   size_correction: radial  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
 train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior.

@@ -339,14 +339,16 @@ Examples:
               "extract_features descriptor].")
 @click.option("--name", default=None, help="Model name: models/<name>/ [default: the features name].")
 @click.option("--force", is_flag=True, help="Retrain even if up to date.")
+@click.option("--jobs", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Worker processes for the cross-validation fits and the hard-negative mining (same result).")
 @click.pass_obj
-def train_svm(obj: _Ctx, features_name, name, force):
+def train_svm(obj: _Ctx, features_name, name, force, jobs):
     """Train the linear SVM (C by cross-validation, hard-negative mining, Platt posterior)."""
 
     def go(ws, cfg, mod):
         cfg = _with_cfg(cfg, "train_svm", name=name)
         _write_resolved(ws, cfg)
-        path = mod.run(ws, cfg, features=features_name, force=force, progress=obj.progress)
+        path = mod.run(ws, cfg, features=features_name, force=force, progress=obj.progress, jobs=jobs)
         click.echo(f"model written to {path}")
 
     _run_stage(obj, "train_svm", go)

@@ -31,7 +31,7 @@ def main() -> int:
         ("synth", ["synth", str(data), "--preset", "demo", "--seed", str(args.seed), "--jobs", str(args.jobs),
                    "--preview"], []),
         ("extract-features", ["extract-features", str(data), "--jobs", str(args.jobs)], ["synth"]),
-        ("train-svm", ["train-svm"], ["extract-features"]),
+        ("train-svm", ["train-svm", "--jobs", str(args.jobs)], ["extract-features"]),
         ("detect", ["detect", str(data), "--split", "test", "--model", "ram-hog", "--jobs", str(args.jobs),
                     "--overlay"], ["train-svm"]),
         ("track", ["track", str(data), "--split", "test", "--jobs", str(args.jobs), "--overlay"], ["detect"]),

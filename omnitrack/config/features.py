@@ -38,6 +38,8 @@ class FeaturesConfig:
     augment: bool = False  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
     augment_copies: int = 1  # augmented copies of each training frame (when augment is on)
     augment_negatives: float = 0.5  # random negatives drawn on each augmented copy, as a share of negatives_per_frame
+    negative_max_iou: float = 0.0  # negatives (near-misses and mined windows) may overlap a person up to this polar-box IoU: windows a scan would score as false positives (a person shifted, half a person, two people's gap) are trained on as negatives; 0 = negatives overlap no person at all (default: 0.3 with near_misses 1 raised precision but lowered held-out AP50 over 8 demo-rig test sequences, 0.686 → 0.644)
+    near_misses: int = 0  # near-miss negatives per positive: its box shifted along the angle or radius, or scaled, to an IoU below negative_max_iou with everyone (only when negative_max_iou > 0)
     size_correction: str = "radial"  # learnt box-size correction: radial (height/width ratios a smooth function of the radius, per mount) | global (one median factor each) | off
 
     def __post_init__(self):
@@ -66,6 +68,11 @@ class FeaturesConfig:
         if not 0.0 <= self.augment_negatives <= 4.0:
             raise ConfigError(f"config key 'extract_features.augment_negatives': {self.augment_negatives} not in "
                               f"[0, 4]; give e.g. 0.5 (half of negatives_per_frame per augmented copy)")
+        if not 0.0 <= self.negative_max_iou < 0.5:
+            raise ConfigError(f"config key 'extract_features.negative_max_iou': {self.negative_max_iou} not in "
+                              f"[0, 0.5); give e.g. 0.3 (0 = negatives overlap no person)")
+        if self.near_misses < 0:
+            raise ConfigError(f"config key 'extract_features.near_misses': {self.near_misses} must be >= 0")
         if self.frame_step < 1:
             raise ConfigError(f"config key 'extract_features.frame_step': {self.frame_step} must be >= 1")
 

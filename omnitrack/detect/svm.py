@@ -99,10 +99,15 @@ def fit_platt(f, y) -> tuple[float, float]:
     return float(A), float(B)
 
 
+# liblinear's stopping tolerance: 1e-3 instead of sklearn's 1e-4 halves the fits (C = 1 with mined negatives took
+# ~3x the iterations) at the same held-out AP (demo features: 0.99755 / 0.99755 at C = 0.1, 0.9975 / 0.9974 at C = 1)
+SVC_TOL = 1e-3
+
+
 def _fit_svc(X, y, C, seed):
     from sklearn.svm import LinearSVC
 
-    clf = LinearSVC(C=C, class_weight="balanced", dual="auto", max_iter=5000, random_state=seed)
+    clf = LinearSVC(C=C, class_weight="balanced", dual="auto", tol=SVC_TOL, max_iter=5000, random_state=seed)
     with _quiet():
         clf.fit(X, y)
     return clf.coef_.ravel().astype(np.float32), float(clf.intercept_[0])
@@ -122,26 +127,50 @@ class _quiet:
         self._w.__exit__(*a)
 
 
-def choose_c(X, y, c_grid, folds: int, seed: int) -> tuple[float, dict[str, float]]:
-    """C with the best mean average precision over stratified folds; returns ``(C, {C: mean AP})``."""
+_CV_DATA: tuple | None = None  # (X, y) shared with forked cross-validation workers (copy-on-write, no pickling)
+
+
+def _cv_fold(job):
+    C, tr, te, seed = job
     from sklearn.metrics import average_precision_score
+
+    X, y = _CV_DATA
+    w, b = _fit_svc(X[tr], y[tr], C, seed)
+    return average_precision_score(y[te] > 0, X[te] @ w + b)
+
+
+def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1) -> tuple[float, dict[str, float]]:
+    """C with the best mean average precision over stratified folds; returns ``(C, {C: mean AP})``. ``jobs`` > 1
+    fits the (C, fold) pairs in that many forked processes (the same fits, so the same result)."""
+    global _CV_DATA
     from sklearn.model_selection import StratifiedKFold
 
     skf = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
+    splits = list(skf.split(X, y))
+    work = [(float(C), tr, te, seed) for C in c_grid for tr, te in splits]
+    _CV_DATA = (X, y)
+    try:
+        import multiprocessing as mp
+
+        if jobs > 1 and len(work) > 1 and "fork" in mp.get_all_start_methods():
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=mp.get_context("fork")) as ex:
+                aps = list(ex.map(_cv_fold, [(C, tr, te, sd) for C, tr, te, sd in work]))
+        else:
+            aps = [_cv_fold(j) for j in work]
+    finally:
+        _CV_DATA = None
     scores = {}
-    for C in c_grid:
-        aps = []
-        for tr, te in skf.split(X, y):
-            w, b = _fit_svc(X[tr], y[tr], C, seed)
-            aps.append(average_precision_score(y[te] > 0, X[te] @ w + b))
-        scores[repr(float(C))] = float(np.mean(aps))
+    for k, C in enumerate(c_grid):
+        scores[repr(float(C))] = float(np.mean(aps[k * len(splits):(k + 1) * len(splits)]))
     best = max(scores, key=lambda k: (scores[k], -float(k)))
     return float(best), scores
 
 
 def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negatives_per_round: int,
-          platt_holdout: float, seed: int, mine: Callable[[np.ndarray, float, int], np.ndarray] | None = None
-          ) -> tuple[LinearModel, dict]:
+          platt_holdout: float, seed: int, mine: Callable[[np.ndarray, float, int], np.ndarray] | None = None,
+          jobs: int = 1) -> tuple[LinearModel, dict]:
     """Train a linear SVM. ``mine(w, b, cap)`` returns descriptors of the highest-scoring windows that overlap no
     person in the training frames (hard negatives); it is called ``hard_negative_rounds`` times. The Platt sigmoid
     is fitted on a stratified held-out ``platt_holdout`` share of the samples, which the SVM never sees. C is
@@ -164,7 +193,7 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
     Xtr, ytr = X[~hold], y[~hold]
     Xho, yho = X[hold], y[hold]
     rounds = []
-    C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed)
+    C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs)
     w, b = _fit_svc(Xtr, ytr, C, seed)
     rounds.append({"round": 0, "C": C, "cv_ap": cv, "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})
     log.info("round 0: C=%g, CV AP %s", C, cv)
@@ -182,7 +211,7 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
             ytr = np.concatenate([ytr, -np.ones(int((~to_hold).sum()), np.int8)])
         final = rnd == hard_negative_rounds
         if final:  # C by cross-validation on the final training set
-            C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed)
+            C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs)
         w, b = _fit_svc(Xtr, ytr, C, seed)
         rounds.append({"round": rnd, "C": C, "cv_ap": cv if final else None, "hard_negatives": n_hard,
                        "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})

@@ -19,6 +19,7 @@ TWO_PI = 2.0 * math.pi
 
 KIND_POSITIVE, KIND_JITTER, KIND_NEGATIVE, KIND_HARD = 0, 1, 2, 3
 KIND_AUG_POSITIVE, KIND_AUG_NEGATIVE = 4, 5  # positives (with jitter) / random negatives of augmented frame copies
+KIND_NEAR_MISS = 6  # a positive's box moved off the person (IoU below negative_max_iou with everyone): a negative
 POSITIVE_KINDS = (KIND_POSITIVE, KIND_JITTER, KIND_AUG_POSITIVE)
 
 
@@ -116,6 +117,54 @@ def _overlaps(cands: np.ndarray, people: np.ndarray) -> np.ndarray:
     return np.any(polar_intersection(cands, people) > 0, axis=1)
 
 
+def _max_iou(boxes: np.ndarray, people: np.ndarray) -> np.ndarray:
+    from ..evaluate.matching import polar_iou
+
+    if len(people) == 0 or len(boxes) == 0:
+        return np.zeros(len(boxes))
+    return polar_iou(boxes, people).max(axis=1)
+
+
+def negative_ok(boxes: np.ndarray, windows: np.ndarray, people: np.ndarray, max_iou: float) -> np.ndarray:
+    """Which candidate negatives may be trained on: with ``max_iou`` > 0 those whose person box has a polar IoU
+    below ``max_iou`` with every annotated person (a scan would count them as false positives), otherwise those
+    whose descriptor window overlaps no person at all."""
+    if max_iou > 0:
+        return _max_iou(boxes, people) < max_iou
+    return ~_overlaps(windows, people)
+
+
+def near_misses(rng, pos: np.ndarray, people: np.ndarray, n: int, max_iou: float) -> np.ndarray:
+    """``n`` near-miss boxes per positive box: moved along the angle by 0.6–1.2 of its width, or along the radius
+    by 0.5–0.9 of its length, or scaled by ×1.7–2.3 or ×0.4–0.55 (one of the four, at random), kept when their
+    IoU with every annotated person is below ``max_iou`` — the poorly placed windows around a person that a scan
+    would report as false positives, and that random or person-free negatives never show the classifier."""
+    if n == 0 or len(pos) == 0 or max_iou <= 0:
+        return np.zeros((0, 4))
+    b = np.repeat(np.asarray(pos, float), 3 * n, axis=0)
+    m = len(b)
+    th, dth, r0, r1 = b[:, 0].copy(), b[:, 1].copy(), b[:, 2].copy(), b[:, 3].copy()
+    h = r1 - r0
+    rm = 0.5 * (r0 + r1)
+    mode = rng.integers(0, 4, m)
+    sgn = np.where(rng.random(m) < 0.5, -1.0, 1.0)
+    a = mode == 0
+    th[a] += sgn[a] * rng.uniform(0.6, 1.2, a.sum()) * dth[a]
+    a = mode == 1
+    rm[a] += sgn[a] * rng.uniform(0.5, 0.9, a.sum()) * h[a]
+    a = mode >= 2
+    sc = np.where(mode == 2, rng.uniform(1.7, 2.3, m), rng.uniform(0.4, 0.55, m))
+    dth = np.where(a, np.minimum(dth * sc, TWO_PI), dth)
+    h = np.where(a, h * sc, h)
+    out = np.stack([np.mod(th, TWO_PI), dth, np.maximum(rm - 0.5 * h, 0.0), rm + 0.5 * h], axis=1)
+    owner = np.repeat(np.arange(len(pos)), 3 * n)
+    ok = (out[:, 3] > out[:, 2] + 1.0) & (_max_iou(out, people) < max_iou)
+    out, owner = out[ok], owner[ok]
+    # at most n per positive, in draw order
+    rank = np.arange(len(owner)) - np.searchsorted(owner, owner)
+    return out[rank < n]
+
+
 def random_negatives(rng, sizes: SizeModel, spec: DescriptorSpec, people: np.ndarray, n: int, smin: float,
                      smax: float) -> np.ndarray:
     """``n`` person boxes at random positions and scales whose descriptor windows overlap no annotated person."""
@@ -210,6 +259,10 @@ def extract_sequence(seq: dict, spec_d: dict, p: dict, seed: int) -> dict:
                         add(ex.describe(S, jit, mirror), KIND_JITTER, fr.index, jit)
             if vi == 0 and len(neg):
                 add(ex.describe(S, neg, False), KIND_NEGATIVE, fr.index, neg)
+            if vi == 0 and len(pos) and p.get("near_misses", 0) and p.get("negative_max_iou", 0.0) > 0:
+                nm = near_misses(rng, pos, people, int(p["near_misses"]), float(p["negative_max_iou"]))
+                if len(nm):
+                    add(ex.describe(S, nm, False), KIND_NEAR_MISS, fr.index, nm)
         for _ in range(n_aug):
             t = augment.draw(arng, augment.is_colour(fr.image))
             pm = None
@@ -276,7 +329,8 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
             f = det.scores(gray)
             S = ex.integral(gray)
             cand = np.nonzero(f > -1.0)[0]
-            cand = cand[~_overlaps(win_boxes[cand], people)]
+            cand = cand[negative_ok(det.boxes[cand], win_boxes[cand], people,
+                                    float(p.get("negative_max_iou", 0.0)))]
             cand = cand[np.argsort(-f[cand])[:per_frame]]
             if len(cand):
                 fs.append(f[cand])
@@ -287,7 +341,7 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
             if len(rects) == 0:
                 continue
             pb = ex.people_of_rects(rects)
-            ok = ~_overlaps(spec.window_of(pb), people)
+            ok = negative_ok(pb, spec.window_of(pb), people, float(p.get("negative_max_iou", 0.0)))
             idx = np.nonzero(ok)[0]
             idx = idx[np.argsort(-f[idx])[:per_frame]]
             if len(idx):

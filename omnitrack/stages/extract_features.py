@@ -46,6 +46,7 @@ def sampling_params(cfg, width_jitter: float = 0.0) -> dict:
             "negatives_per_frame": fc.negatives_per_frame, "frame_step": fc.frame_step,
             "augment_copies": int(fc.augment_copies) if fc.augment else 0,
             "augment_negatives": float(fc.augment_negatives),
+            "negative_max_iou": float(fc.negative_max_iou), "near_misses": int(fc.near_misses),
             **{k: getattr(fc, k) for k in SIZE_FIELDS}, "width_jitter": float(width_jitter),
             "angular_factors": list(scan_settings(cfg.detect)["angular_factors"]),  # hard negatives are mined with detect's scan
             "scale_steps": cfg.detect.scale_steps, "scale_step": cfg.detect.scale_step,

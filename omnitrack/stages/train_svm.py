@@ -121,8 +121,9 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     return rec
 
 
-def miner(spec_doc: dict):
-    """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions)."""
+def miner(spec_doc: dict, jobs: int = 1):
+    """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions); ``jobs``
+    sequences at a time in worker processes."""
     from ..features.sampling import mine_sequence
 
     seqs = spec_doc["sequences"]
@@ -134,8 +135,16 @@ def miner(spec_doc: dict):
     def mine(w, b, cap):
         fs, Xs = [], []
         per = max(1, int(np.ceil(cap / len(seqs))) * 2)
-        for s in seqs:
-            f, X = mine_sequence(s, spec_doc["descriptor"], spec_doc["params"], w, b, per)
+        if jobs > 1 and len(seqs) > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=min(jobs, len(seqs))) as ex:
+                res = list(ex.map(mine_sequence, seqs, [spec_doc["descriptor"]] * len(seqs),
+                                  [spec_doc["params"]] * len(seqs), [w] * len(seqs), [b] * len(seqs),
+                                  [per] * len(seqs)))
+        else:
+            res = [mine_sequence(s, spec_doc["descriptor"], spec_doc["params"], w, b, per) for s in seqs]
+        for f, X in res:  # in sequence order whatever the workers' finishing order
             fs.append(f)
             Xs.append(X)
         f = np.concatenate(fs)
@@ -147,7 +156,7 @@ def miner(spec_doc: dict):
     return mine
 
 
-def run(ws, cfg, features: str | None = None, force: bool = False, progress: bool = True) -> Path:
+def run(ws, cfg, features: str | None = None, force: bool = False, progress: bool = True, jobs: int = 1) -> Path:
     from ..detect.svm import train
 
     sc = cfg.train_svm
@@ -172,11 +181,11 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
     X, y = arr["X"], arr["y"]
     if X.ndim != 2 or len(X) != len(y):
         raise InputDataError(f"{fpath}: X {X.shape} and y {y.shape} do not match; re-run extract-features")
-    mine = miner(spec_doc) if sc.hard_negative_rounds > 0 else None
+    mine = miner(spec_doc, jobs) if sc.hard_negative_rounds > 0 else None
     model, report = train(X, y, c_grid=sc.c_grid, cv_folds=sc.cv_folds,
                           hard_negative_rounds=sc.hard_negative_rounds,
                           hard_negatives_per_round=sc.hard_negatives_per_round, platt_holdout=sc.platt_holdout,
-                          seed=sc.seed, mine=mine)
+                          seed=sc.seed, mine=mine, jobs=jobs)
     from .. import __version__
 
     model.meta = {"name": name, "descriptor": spec_doc["descriptor"]["descriptor"],
