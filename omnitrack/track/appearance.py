@@ -132,11 +132,16 @@ class SvmAppearance:
         if not len(b):
             return np.zeros(0)
         t0 = time.perf_counter()
-        wins = self.ex.windows_of_people(b)
-        uniq, inv = _unique_rows(wins)  # particles of one cloud often fall on the same lattice window
-        X = self.ex.describe_windows(S, uniq)
-        f = X @ self._w + self._b
-        p = np.asarray(self.model.prob(f.astype(float)), dtype=float)[inv]
+        # a particle the camera cannot image (its box has no finite radius: beyond the mirror's view) is no person;
+        # its box must not reach the float → int cast of the lattice lookup (undefined for NaN)
+        ok = np.all(np.isfinite(b), axis=1)
+        p = np.zeros(len(b))
+        if ok.any():
+            wins = self.ex.windows_of_people(b[ok])
+            uniq, inv = _unique_rows(wins)  # particles of one cloud often fall on the same lattice window
+            X = self.ex.describe_windows(S, uniq)
+            f = X @ self._w + self._b
+            p[ok] = np.asarray(self.model.prob(f.astype(float)), dtype=float)[inv]
         self.seconds_windows += time.perf_counter() - t0
         self.n_windows += len(b)
         self.n_described += len(uniq)

@@ -72,6 +72,21 @@ def test_window_on_the_person_scores_higher_than_off_it(hand_model, theta):
     np.testing.assert_allclose(on, hand_model.prob(f), rtol=1e-6)
 
 
+def test_particles_the_camera_cannot_image_score_zero_without_a_nan_cast(hand_model):
+    import warnings
+
+    theta = 2.2
+    frame = person_frame(theta, seed=3)
+    app = SvmAppearance(extractor(), hand_model, [frame])
+    good = np.array([box(theta), box(theta + 1.5)])
+    bad = np.array([[theta, 0.3, np.nan, np.nan], [np.nan, 0.3, 20.0, 40.0], [theta, np.nan, 20.0, 40.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # NaN → int64 is undefined; it must never be attempted
+        p = app(0, np.concatenate([good[:1], bad, good[1:]]))
+    np.testing.assert_array_equal(p[1:4], 0.0)
+    np.testing.assert_allclose(p[[0, 4]], app(0, good), rtol=1e-12)
+
+
 def test_batch_matches_single_calls_and_histogram_once_per_frame(hand_model):
     frames = [person_frame(1.0 + 0.05 * k, seed=k) for k in range(3)]
     app = SvmAppearance(extractor(), hand_model, frames)
