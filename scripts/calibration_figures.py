@@ -204,50 +204,83 @@ def synthetic_table(lines: list[str]):
     ray_summary(lines, summary)
 
 
-def synth_boards_table(lines: list[str], seeds=range(10), counts=(20, 30)):
+def synth_boards_table(lines: list[str], runs=((20, range(20)), (30, range(5)))):
     """The Must-show protocol itself: ``omnitrack synth --preset boards --boards N`` (1024 px, 9x6 boards: the
     config below), the rendered set's exact corners plus N(0, 0.2²) noise per coordinate, both models fitted, the
-    ray error against the rendered set's true camera.yaml over the whole annulus."""
+    ray error against the rendered set's true camera.yaml over the whole annulus. ``runs``: (N, seeds) pairs."""
     import subprocess
     import sys
     import tempfile
 
     from omnitrack.camera import load
-    from omnitrack.camera.calibrate import fit_mei, fit_scaramuzza, synthetic
+    from omnitrack.camera.calibrate import bundle, fit_mei, fit_scaramuzza, mei_fit, synthetic
     from omnitrack.camera.calibrate.corners import CornerSet, View
     from omnitrack.config.calibrate import CalibrateConfig
+    from omnitrack.synth import boards as B
 
     cfg = CalibrateConfig()
     lines += ["## Synthetic boards from `omnitrack synth --preset boards` (σ = 0.2 px per coordinate)", "",
               "Command per seed: `omnitrack --config C synth OUT --preset boards --boards N --seed S` with C = "
               "`synth: {size: 1024, board_pattern: [9, 6]}` (true camera: the hyperbolic preset, Mei ξ 0.85, annulus "
-              "39–492 px). The renderer's protocol (omnitrack/synth/boards.py): board centres stratified over the "
-              "annulus, each board spanning 45–75° of the view, tilted up to 65°, every 4th view near the rim "
-              "(partly outside the image). Corners: the exact projections in corners.json (views with ≥ 6 corners) "
-              "plus noise seeded by S + 1000. Ray error over every 4th annulus pixel after the best global rotation.",
-              "", "| boards | seed | corners | mei RMS px | mei ray RMS deg (max) | scaramuzza RMS px | "
-              "scaramuzza ray RMS deg (max) |", "|---|---|---|---|---|---|---|"]
+              "39–492 px, rays 12–100° from the axis). The renderer's protocol (omnitrack/synth/boards.py): board "
+              f"centres stratified over the annulus, each board close enough to span {B.SPAN_DEG[0]:.0f}–"
+              f"{B.SPAN_DEG[1]:.0f}° of the view with its longer side azimuthal (±{B.ORIENT_JITTER_DEG:.0f}°), "
+              f"tilted up to {B.TILT_MAX_DEG:.0f}°, every {B.RIM_EVERY}th view near the rim (partly outside the "
+              "image); such boards overlap the blind disc or the rim, so most views are partial (complete column). "
+              "Corners: the exact projections in corners.json (views with ≥ 6 corners) plus noise seeded by "
+              "S + 1000. "
+              "Ray error: the angle between true and fitted rays at every 4th pixel of the WHOLE annulus, after the "
+              "best global rotation, RMS (max in brackets); the corners column gives the radii the corners cover, so "
+              "the ray error is not an extrapolation. 'mei from truth': plain least squares started at the true "
+              "intrinsics and poses (s fixed) — the estimation floor of that draw of boards and noise. Noise floor "
+              "of the RMS: 0.2 √2 √((m − p) / m) px for m residuals and p parameters.",
+              "", "| boards | seed | views (complete) | corners (radii px) | mei RMS px (÷ noise floor) | "
+              "mei ray RMS deg (max) | mei from truth ray RMS deg | scaramuzza RMS px (N) | "
+              "scaramuzza ray RMS deg (max) |",
+              "|---|---|---|---|---|---|---|---|---|"]
     summary: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
         conf = Path(tmp) / "c.yaml"
         conf.write_text("synth:\n  size: 1024\n  board_pattern: [9, 6]\n")
-        for n in counts:
+        for n, seeds in runs:
             for seed in seeds:
                 d = Path(tmp) / f"b{n}_{seed}"
                 subprocess.run([sys.executable, "-m", "omnitrack", "-q", "--config", str(conf), "synth", str(d),
                                 "--preset", "boards", "--boards", str(n), "--seed", str(seed)], check=True)
                 true = load(d / "boards" / "camera.yaml")
                 cj = json.loads((d / "boards" / "corners.json").read_text())
+                bj = json.loads((d / "boards" / "boards.json").read_text())
                 rng = np.random.default_rng(seed + 1000)
-                views = [View(v["image"], np.array(v["image_points"]) + rng.normal(scale=0.2, size=(len(v["image_points"]), 2)),
-                              np.array(v["object_points"], float)) for v in cj["views"] if len(v["image_points"]) >= 6]
+                views, poses = [], []
+                for v, b in zip(cj["views"], bj["views"]):
+                    if len(v["image_points"]) >= 6:
+                        views.append(View(v["image"], np.array(v["image_points"]) + rng.normal(
+                            scale=0.2, size=(len(v["image_points"]), 2)), np.array(v["object_points"], float)))
+                        poses.append(np.concatenate([b["rvec"], b["tvec"]]))
                 cs = CornerSet(tuple(cj["image_size"]), views)
-                row = [str(n), str(seed), str(sum(len(v.image_points) for v in views))]
+                exact = np.concatenate([np.array(v["image_points"]) for v in cj["views"]
+                                        if len(v["image_points"]) >= 6])
+                rad = np.hypot(exact[:, 0] - true.centre[0], exact[:, 1] - true.centre[1])
+                n_complete = sum(bool(v["complete"]) for v in cj["views"])
+                row = [str(n), str(seed), f"{len(views)} ({n_complete})",
+                       f"{len(exact)} ({rad.min():.0f}–{rad.max():.0f})"]
                 for model in ("mei", "scaramuzza"):
                     f = fit_mei(cs, cfg, False) if model == "mei" else fit_scaramuzza(cs, cfg)
                     mx, rms = synthetic.ray_error_deg(true, f.camera)
                     summary.setdefault((n, model), []).append(rms)
-                    row += [f"{f.rms:.4f}", f"{rms:.4f} ({mx:.4f})"]
+                    if model == "mei":
+                        m = 2 * int(f.solution.inliers.sum())
+                        floor = 0.2 * math.sqrt(2) * math.sqrt((m - f.solution.jac.shape[1]) / m)
+                        row += [f"{f.rms:.4f} ({f.rms / floor:.3f})", f"{rms:.4f} ({mx:.4f})"]
+                        free = np.ones(mei_fit.N_INTR, bool)
+                        free[mei_fit.NAMES.index("s")] = False
+                        st = bundle.adjust(mei_fit.project, mei_fit.from_camera(true), np.array(poses),
+                                           bundle.Data.from_views(views), free, None)
+                        _, rt = synthetic.ray_error_deg(true, mei_fit.to_camera(st, cs.image_size))
+                        summary.setdefault((n, "mei from truth"), []).append(rt)
+                        row.append(f"{rt:.4f}")
+                    else:
+                        row += [f"{f.rms:.4f} ({f.extra['degree']})", f"{rms:.4f} ({mx:.4f})"]
                 lines.append("| " + " | ".join(row) + " |")
                 print(lines[-1], flush=True)
     ray_summary(lines, summary)

@@ -1,9 +1,11 @@
 """Checkerboard calibration sets rendered through a camera, with the exact corners and poses.
 
 Each view puts a planar board (``pattern`` inner corners, ``square`` metres, white margin) somewhere in the camera's
-field of view (stratified over the annulus, close and tilted up to 55°: see :func:`random_board_pose`); about a quarter of the views sit near the mirror rim so that part of
-the board falls outside the image. Rendering is 2×2 supersampled so edges are anti-aliased (detectable by
-``cv2.findChessboardCornersSB``).
+field of view (stratified over the annulus, close — spanning 75–105° of the view, the longer side azimuthal — and
+tilted up to 65°: see :func:`random_board_pose` and the notes at ``SPAN_DEG``); about a quarter of the views sit near
+the mirror rim so that part of the board falls outside the image. Such close boards overlap the blind disc or the
+rim, so most views are partial (``complete`` in corners.json). Rendering is 2×2 supersampled so edges are
+anti-aliased (detectable by ``cv2.findChessboardCornersSB``).
 
 Written beside the images: ``camera.yaml`` (the true intrinsics), ``boards.json`` (format ``omnitrack-boards``:
 pattern, square and per-view extrinsics board → camera frame: ``rvec``, ``tvec``, ``R``) and ``corners.json``
@@ -25,8 +27,19 @@ from . import appearance, scene as S
 from .render import RayTable, camera_origin, camera_rotation, render_tables, world_to_camera
 
 FIELD = (0.03, 0.97)  # board centres from 3 % to 97 % of the annulus's angle range (the blind disc to the rim)
-SPAN_DEG = (45.0, 75.0)  # angle the board's longer side subtends at the camera
+SPAN_DEG = (75.0, 105.0)  # angle the board's longer side subtends at the camera (before the tilt); see below
+ORIENT_JITTER_DEG = 20.0  # the longer side runs azimuthally (across the radial line) within this angle
 TILT_MAX_DEG = 65.0  # board normal up to this far from the line of sight
+# Why these numbers. On these boards (exact corners + σ = 0.2 px noise, 9x6, 20 boards, the 1024 px hyperbolic
+# preset) the fit reaches the maximum-likelihood optimum (plain least squares started at the truth lands on the same
+# ray map), and what limits the ray error is the principal point: over a board that covers a narrow range of ray
+# angles a pose rotation mimics a centre shift. Boards spanning 45–75° with a uniform in-plane rotation left the
+# principal point at σ ≈ 0.21 px per axis: ray error RMS (after the best global rotation) 0.04° expected, above
+# 0.05° on 2 of 10 seeds (scripts/calibration_figures.py). Boards spanning 75–105° with the longer side azimuthal
+# bring σ to ≈ 0.10 px: 0.019° expected (linearised Cramér–Rao over random layouts); rendered seeds 0–19 give a
+# median 0.016°, max 0.032° (Mei and Scaramuzza alike). Azimuthal boards also keep more corners inside the annulus
+# than radial ones (27 % vs 6 % complete views at 70–100°; 22 % at 75–105°). The nearest board point stays
+# ≥ 0.1 m from the viewpoint for 99 % of the views of a 0.6 m board.
 
 
 def board_corners(pattern, square) -> np.ndarray:
@@ -55,8 +68,10 @@ def random_board_pose(rng, camera, pattern, square, near_rim: bool, u: float | N
     A calibration protocol rather than a random scatter: ``u`` in [0, 1) places the board centre along the field
     (angle from the axis, from just outside the blind disc to just inside the rim; the caller stratifies ``u``
     so the views cover the whole annulus), the distance makes the board span ``SPAN_DEG`` of the view (close
-    boards constrain the ray map; far ones mostly the pose), and the tilt goes up to ``TILT_MAX_DEG`` (tilted
-    boards separate focal length, mirror parameter and distortion, which fronto-parallel ones let trade off)."""
+    boards constrain the ray map; far ones mostly the pose), the longer side runs azimuthally (within
+    ``ORIENT_JITTER_DEG``; such boards keep more corners inside the annulus and pin the principal point better
+    than radial ones) and the tilt goes up to ``TILT_MAX_DEG`` (tilted boards separate focal length, mirror
+    parameter and distortion, which fronto-parallel ones let trade off)."""
     a_min = float(np.asarray(camera.ray_angle(np.array([max(camera.annulus[0], 1.0)]))).ravel()[0])
     a_max = float(np.asarray(camera.ray_angle(np.array([camera.annulus[1]]))).ravel()[0])
     span = a_max - a_min
@@ -82,12 +97,74 @@ def random_board_pose(rng, camera, pattern, square, near_rim: bool, u: float | N
     t_axis = math.cos(phi) * u_ax + math.sin(phi) * v_ax
     n = n * math.cos(tilt) + t_axis * math.sin(tilt)
     n /= np.linalg.norm(n)
-    ex = np.cross(n, ref)
+    # the longer side (ex, along the pattern's columns) across the radial line: the azimuthal direction at the
+    # board centre, in the board plane, turned by up to ±ORIENT_JITTER_DEG, either way round
+    tang = np.cross(R @ np.array([0.0, 0.0, 1.0]), d)
+    tang -= (tang @ n) * n
+    if np.linalg.norm(tang) < 1e-6:  # board centre on the optical axis: no azimuthal direction
+        tang = np.cross(n, ref)
+    tang /= np.linalg.norm(tang)
+    rot = math.radians(rng.uniform(-ORIENT_JITTER_DEG, ORIENT_JITTER_DEG)) + (math.pi if rng.uniform() < 0.5 else 0.0)
+    ex = math.cos(rot) * tang + math.sin(rot) * np.cross(n, tang)
     ex /= np.linalg.norm(ex)
     ey = np.cross(n, ex)
-    rot = rng.uniform(0, 2 * math.pi)
-    ex, ey = math.cos(rot) * ex + math.sin(rot) * ey, -math.sin(rot) * ex + math.cos(rot) * ey
     return c, np.stack([ex, ey, n])
+
+
+RIM_EVERY = 4  # every 4th view (v % 4 == 3) sits near the rim
+
+
+def near_rim_view(v: int) -> bool:
+    return v % RIM_EVERY == RIM_EVERY - 1
+
+
+def stratified_positions(rng, n_views: int) -> np.ndarray:
+    """One stratified ``u`` in [0, 1) per view that is not a rim view (in view order): one per stratum, shuffled."""
+    n_inner = sum(1 for v in range(n_views) if not near_rim_view(v))
+    return (rng.permutation(n_inner) + rng.uniform(size=n_inner)) / max(n_inner, 1)
+
+
+def protocol_pose(rng, camera, pattern, square, v: int, strata: np.ndarray):
+    """The world-frame pose (centre, axes) of view ``v`` of the protocol (``strata``: :func:`stratified_positions`)."""
+    rim = near_rim_view(v)
+    k = v - (v + 1) // RIM_EVERY  # index of v among the views that are not rim views
+    return random_board_pose(rng, camera, pattern, square, rim, None if rim else strata[k])
+
+
+def view_corners(camera, c, axes, pattern, square):
+    """The corners of the board at world pose ``(c, axes)`` → (pixels (N, 2), seen (N,) = finite, inside the annulus
+    and the image — occlusion is not checked —, R_bc, t_bc: board → camera frame, X_c = R_bc X_b + t_bc)."""
+    cols, rows = pattern
+    obj_pts = board_corners(pattern, square)
+    ex, ey, n = axes
+    # board frame: origin at the first inner corner
+    origin_w = c + ex * (-(cols + 1) * square / 2 + square) + ey * (-(rows + 1) * square / 2 + square)
+    corners_w = origin_w + obj_pts[:, :1] * ex + obj_pts[:, 1:2] * ey
+    pix = camera.project(world_to_camera(camera, corners_w))
+    ok = np.all(np.isfinite(pix), axis=1)
+    ok[ok] = camera.in_annulus(pix[ok])
+    ij = np.round(np.nan_to_num(pix)).astype(int)
+    w, h = camera.image_size
+    ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    R_wc = camera_rotation(camera.mount)
+    R_bc = R_wc.T @ np.stack([ex, ey, n], axis=1)  # columns = board axes in world
+    t_bc = R_wc.T @ (origin_w - camera_origin(camera))
+    return pix, ok, R_bc, t_bc
+
+
+def board_layout(camera, n_views: int, pattern, square, rng) -> list[dict]:
+    """The protocol's views without rendering (for accuracy studies; the poses are drawn as :func:`render_boards`
+    draws them, but its rng stream also feeds the rendering, so the draws differ): per view ``image_points``,
+    ``object_points`` (corners inside the annulus and the image), ``R``, ``tvec`` (board → camera)."""
+    obj_pts = board_corners(pattern, square)
+    strata = stratified_positions(rng, n_views)
+    out = []
+    for v in range(n_views):
+        c, axes = protocol_pose(rng, camera, pattern, square, v, strata)
+        pix, ok, R_bc, t_bc = view_corners(camera, c, axes, pattern, square)
+        out.append({"image_points": pix[ok], "object_points": obj_pts[ok], "R": R_bc, "tvec": t_bc,
+                    "complete": bool(ok.all())})
+    return out
 
 
 def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Path, cfg) -> dict:
@@ -111,14 +188,9 @@ def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Pat
     shade[3] = 0.0
     obj_pts = board_corners(pattern, square)
     views, cviews = [], []
-    R_wc = camera_rotation(camera.mount)
-    n_inner = sum(1 for v in range(n_views) if v % 4 != 3)
-    strata = (rng.permutation(n_inner) + rng.uniform(size=n_inner)) / max(n_inner, 1)
-    k = 0
+    strata = stratified_positions(rng, n_views)
     for v in range(n_views):
-        near_rim = v % 4 == 3
-        c, axes = random_board_pose(rng, camera, pattern, square, near_rim, None if near_rim else strata[k])
-        k += 0 if near_rim else 1
+        c, axes = protocol_pose(rng, camera, pattern, square, v, strata)
         mat = S.Material((0.04, 0.04, 0.04), (0.93, 0.93, 0.93), K.TEX_BOARD, square, 0.0,
                          extra=(float(nxs), float(nys)))
         prim = S.box(c, (nxs * square / 2 + margin, nys * square / 2 + margin, 0.002), mat, axes=axes)
@@ -127,22 +199,9 @@ def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Pat
         img = appearance.finish(out.img, table.valid[::2, ::2], look, camera, rng)
         name = f"board_{v:03d}.png"
         cv2.imwrite(str(out_dir / name), img)
-        # board frame: origin at the first inner corner
-        ex, ey, n = axes
-        origin_w = c + ex * (-nxs * square / 2 + square) + ey * (-nys * square / 2 + square)
-        corners_w = origin_w + obj_pts[:, :1] * ex + obj_pts[:, 1:2] * ey
-        pix = camera.project(world_to_camera(camera, corners_w))
-        ok = np.all(np.isfinite(pix), axis=1)
-        ok[ok] = camera.in_annulus(pix[ok])
+        pix, ok, R_bc, t_bc = view_corners(camera, c, axes, pattern, square)
         ij = np.round(np.nan_to_num(pix)).astype(int)
-        w, h = camera.image_size
-        inside = ok & (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-        ok = inside.copy()
-        ok[inside] = out.obj[ij[inside, 1], ij[inside, 0]] == 0
-        # extrinsics board → camera: X_c = R_bc X_b + t
-        R_bw = np.stack([ex, ey, n], axis=1)  # columns = board axes in world
-        R_bc = R_wc.T @ R_bw
-        t_bc = R_wc.T @ (origin_w - camera_origin(camera))
+        ok[ok] = out.obj[ij[ok, 1], ij[ok, 0]] == 0  # and not occluded
         views.append({"image": name, "rvec": _rodrigues(R_bc).tolist(), "tvec": t_bc.tolist(),
                       "R": R_bc.tolist(), "complete": bool(ok.all()), "n_corners": int(ok.sum())})
         cviews.append({"image": name, "image_points": pix[ok].tolist(), "object_points": obj_pts[ok].tolist(),
