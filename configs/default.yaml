@@ -143,6 +143,7 @@ track:
   kappa: 3.0  # sharpening exponent of the appearance posterior, p^κ
   appearance_seen: 1.0  # with a matched detection: use the appearance too if the cloud's best P >= this
   appearance_min: 0.9  # without one: update from the appearance alone if its best P >= this, else coast
+  appearance_exclusion: true  # ... and then not at particles within the gate of one of the frame's detections:
   gate: 0.8  # association gate: normalised distance in person sizes
   gate_growth: 0.1  # gate widening per missed frame (lost tracks), person sizes
   gate_max: 3.0  # widest gate

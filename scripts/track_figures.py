@@ -174,7 +174,10 @@ def main(argv=None) -> int:
     names = [s["name"] for s in seqs]
     if not names:
         raise SystemExit(f"{ds}/dataset.yaml has no {args.split} sequences")
-    if not any((ws.models_dir / m / "svm.npz").exists() for m in ("ram-hog",)):
+    have_dets = all(ws.detections(n).exists() for n in names)
+    # a model is trained only when detect has to run and the workspace has none (detections made elsewhere name
+    # their own model, which the appearance variant then uses)
+    if (args.redetect or not have_dets) and not (ws.models_dir / "ram-hog" / "svm.npz").exists():
         sh(pre + ["extract-features", ds], log)
         sh(pre + ["train-svm"], log)
     if args.redetect or not all(ws.detections(n).exists() for n in names):

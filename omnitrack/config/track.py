@@ -56,6 +56,14 @@ class TrackConfig:
                                          # (1 = never: the appearance only bridges missed detections; multiplying it
                                          # into matched updates pulled boxes off the people, train split MOTA −0.05)
     appearance_min: float = 0.9          # without one: update from the appearance alone if its best P >= this, else coast
+    appearance_exclusion: bool = True    # ... and then not at particles within the gate of one of the frame's detections:
+                                         # the posterior is the detector's own SVM, high on ANY person, so there it
+                                         # sees a neighbour the association already gave to another track. Without
+                                         # this, most appearance updates (e.g. 95 of 148 misses on a thermal train
+                                         # sequence) pulled coasting tracks onto detected neighbours: train draws
+                                         # (d5 / seed 101, 3 seeds) IDSW 30.7 -> 25.0, FP 283 -> 239 on d5; with it the
+                                         # appearance updates 5 of 865 misses (d5), 1 of 723 (seed 101), so the
+                                         # variant equals detections-only within seed noise (issue #6)
     # --- association and lifecycle (both trackers) ----------------------------------------------------------------
     gate: float = 0.8                    # association gate: normalised distance in person sizes
     gate_growth: float = 0.1             # gate widening per missed frame (lost tracks), person sizes

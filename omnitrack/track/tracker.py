@@ -72,6 +72,11 @@ class _Manager:
     def observe(self, frame: int) -> None:
         """Called once per frame after every track's prediction, before association (frame-wide observations)."""
 
+    def coast(self, t: Track, frame: int, boxes: np.ndarray) -> None:
+        """Track ``t`` got no detection this frame (``boxes``: the frame's detections, prob >= min_prob, after
+        the matched tracks were updated); called before its miss count and status are advanced."""
+        t.model.miss(frame)
+
     # --- per frame ----------------------------------------------------------------------------------------------
     def step(self, frame: int, boxes, probs) -> None:
         cfg = self.cfg
@@ -99,7 +104,7 @@ class _Manager:
         survivors = []
         for i, t in enumerate(self.tracks):
             if i not in mt:
-                t.model.miss(frame)
+                self.coast(t, frame, boxes)
                 t.misses += 1
                 if t.status == TENTATIVE and t.misses > cfg.birth_misses:
                     continue
@@ -316,14 +321,40 @@ class _PolarModel:
             self.pf.reseed(float(box[0]), 0.5 * float(box[2] + box[3]))
         self.est = None
 
-    def miss(self, frame):
-        # no associated detection: the appearance alone updates the cloud, but only where it sees a person
-        # (best particle's posterior >= appearance_min); elsewhere it would pull the cloud onto clutter, so the
-        # cloud coasts on the motion model instead
+    def miss(self, frame, boxes=None):
+        """No associated detection this frame: the appearance alone updates the cloud where it sees a person (best
+        particle's posterior >= appearance_min; elsewhere it would pull the cloud onto clutter), else the cloud
+        coasts on the motion model.
+
+        The posterior is not identity-specific: it is high on *any* person. So with ``appearance_exclusion`` a
+        particle within the association gate of one of the frame's detections ``boxes`` gets no appearance support:
+        the association decided this track is not at any detection, so the person the posterior sees there is
+        someone else (explained away by that detection).
+        """
+        cfg = self.mgr.cfg
+        term = None
         p = self._posterior(frame)
-        ok = p is not None and float(p.max()) >= self.mgr.cfg.appearance_min
-        self.pf.update(self.appearance_term(frame) if ok else None)
+        if p is not None:
+            if cfg.appearance_exclusion and boxes is not None and len(boxes):
+                p = np.where(self._near_detections(boxes), 0.0, p)
+            if float(p.max()) >= cfg.appearance_min:
+                term = np.clip(p, 1e-6, 1.0) ** cfg.kappa
+        self.pf.update(term)
         self.est = None
+
+    def _near_detections(self, boxes) -> np.ndarray:
+        """(N,) bool: the particle's window centre lies within the association gate of one of ``boxes`` (the
+        tracker's cost: offsets in the mean of the track's and the detection's person size)."""
+        cfg = self.mgr.cfg
+        win = self.pf.windows()
+        rm_p = 0.5 * (win[:, 2] + win[:, 3])
+        b = np.asarray(boxes, dtype=float).reshape(-1, 4)
+        dw, dl = person_size(b, cfg.min_size_px)
+        rm = 0.5 * (b[:, 2] + b[:, 3])
+        tt, dd = polar_offsets(win[:, 0, None], rm_p[:, None], b[None, :, 0], rm[None])
+        wn = 0.5 * (self.pf.width + dw[None])
+        ln = 0.5 * (self.pf.length + dl[None])
+        return np.any(np.hypot(tt / wn, dd / ln) <= cfg.gate, axis=1)
 
     def _posterior(self, frame):
         app = self.mgr.appearance
@@ -403,6 +434,9 @@ class PolarTracker(_Manager):
                 vals.append(None if v is None else np.asarray(v, dtype=float).reshape(-1))
         for t, v in zip(self.tracks, vals):
             t.model.app = (frame, v)
+
+    def coast(self, t: Track, frame: int, boxes: np.ndarray) -> None:
+        t.model.miss(frame, boxes)
 
     def estimate_box(self, t: Track) -> tuple:
         e = t.model.estimate()
