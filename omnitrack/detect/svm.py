@@ -156,7 +156,7 @@ def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1) -> tuple[float,
             from concurrent.futures import ProcessPoolExecutor
 
             with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=mp.get_context("fork")) as ex:
-                aps = list(ex.map(_cv_fold, [(C, tr, te, sd) for C, tr, te, sd in work]))
+                aps = list(ex.map(_cv_fold, work))
         else:
             aps = [_cv_fold(j) for j in work]
     finally:
