@@ -480,6 +480,20 @@ def score_row(G, W, b, starts, bstride):
 
 # ------------------------------------------------------------------------------------------ the fused fast path
 @nb.njit(cache=True, nogil=True, inline="always")
+def _octant_angle(z, swap, gr):
+    """The angle in [0, π) from ``z = min/max`` of the folded gradient's |components| ∈ [0, 1]: the degree-11 odd
+    minimax polynomial for atan(z), unfolded by ``swap`` (|gt| > |gr|) and the sign of ``gr``. Inlined into its
+    callers (Numba IR inlining), so each compiles it with its own flags."""
+    z2 = z * z
+    p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
+        -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
+        - 0.00405540768500 * z2)))))))
+    p = 0.5 * _PI - p if swap else p
+    p = _PI - p if gr < 0.0 else p
+    return p - _PI if p >= _PI else p
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
 def unsigned_angle(gt, gr):
     """``atan2(gt, gr) mod π`` in [0, π) by octant reduction and a degree-11 odd minimax polynomial for atan on
     [0, 1] (max error about 1e-7 rad — far below an orientation bin; several times cheaper than ``math.atan2``).
@@ -494,13 +508,7 @@ def unsigned_angle(gt, gr):
         return 0.0
     swap = ay > ax
     z = min(ax, ay) / max(ax, ay)
-    z2 = z * z
-    p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
-        -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
-        - 0.00405540768500 * z2)))))))
-    p = 0.5 * _PI - p if swap else p
-    p = _PI - p if gr < 0.0 else p
-    return p - _PI if p >= _PI else p
+    return _octant_angle(z, swap, gr)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -878,13 +886,7 @@ def _unsigned_angle_sel(gt, gr):
     swap = ay > ax
     hi = max(ax, ay)
     z = min(ax, ay) / (hi if hi > 0.0 else 1.0)
-    z2 = z * z
-    p = z * (0.99999934166683 + z2 * (-0.33329856541159 + z2 * (0.19946536022672 + z2 * (
-        -0.13908534890322 + z2 * (0.09642004815390 + z2 * (-0.05590988691350 + z2 * (0.02186124325360
-        - 0.00405540768500 * z2)))))))
-    p = 0.5 * _PI - p if swap else p
-    p = _PI - p if gr < 0.0 else p
-    return p - _PI if p >= _PI else p
+    return _octant_angle(z, swap, gr)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
