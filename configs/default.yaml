@@ -94,14 +94,14 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   scale_steps: 1  # extra window scales on each side of the model-given size (± one step by default)
   scale_step: 1.15  # ratio between neighbouring window scales
   radial_stride: 0.125  # scan step along the radius, as a fraction of the window's radial length
-  angular_stride: 0.25  # scan step along the angle, as a fraction of the window's angular width
+  angular_stride: 0.25  # scan step along the angle, as a fraction of the window's angular width (0.125 with floor_prob 0.003 is worth trying with a model trained on your own rig: on 8 held-out demo-rig sequences AP50 0.673 → 0.750, MOTA 0.535 → 0.583, IDF1 0.659 → 0.704, scan +20 % time; it is not the default because the shipped model on the real exhibition frame went 0.194 → 0.116: a denser grid gives a model that does not know the scene more chances at the background)
   frame_step: 1  # detect on every n-th frame
   angular_factors: [0.85]  # angular-width factors of the scan windows, × the learnt width
   refine_iou: 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off
   width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
   shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
   cascade: true  # early rejection on a few block rows when the model carries a cascade
-  floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last
+  floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last (0.003 alone: held-out demo-rig AP50 0.673 → 0.715 but MOTA 0.535 → 0.517, IDF1 0.659 → 0.629; why the extra candidates cost tracking is not yet understood)
   contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
   radial_dup_frac: 0.3  # a box on the same azimuth as a stronger one (angular gap < half the narrower width) whose mid-radius is within this fraction of a person's model-given radial length is a duplicate of it (one person found twice along the radius; 0.4+ starts removing real people one behind the other); 0 = off
   radial_search: [-0.1, 0.0, 0.1]  # after the width / shift search each detection's mid-radius is re-scored shifted by these fractions of its radial length ...
