@@ -26,6 +26,7 @@ from ..workspace import header, write_json
 from . import appearance, scene as S
 from .render import RayTable, camera_origin, camera_rotation, render_tables, world_to_camera
 
+BOARD_HALF_THICKNESS = 0.002  # metres: the rendered board is a box this thick on each side of its mid-plane
 FIELD = (0.03, 0.97)  # board centres from 3 % to 97 % of the annulus's angle range (the blind disc to the rim)
 SPAN_DEG = (75.0, 105.0)  # angle the board's longer side subtends at the camera (before the tilt); see below
 ORIENT_JITTER_DEG = 20.0  # the longer side runs azimuthally (across the radial line) within this angle
@@ -193,7 +194,13 @@ def render_boards(camera, n_views: int, pattern, square, seed: int, out_dir: Pat
         c, axes = protocol_pose(rng, camera, pattern, square, v, strata)
         mat = S.Material((0.04, 0.04, 0.04), (0.93, 0.93, 0.93), K.TEX_BOARD, square, 0.0,
                          extra=(float(nxs), float(nys)))
-        prim = S.box(c, (nxs * square / 2 + margin, nys * square / 2 + margin, 0.002), mat, axes=axes)
+        # the board is a thin box; its face towards the camera lies on the plane of the true corners (a box
+        # centred on that plane put the printed face BOARD_HALF_THICKNESS nearer the camera: a parallax of
+        # 0.4–0.7 px between the rendered and the listed corners of close boards)
+        n = np.asarray(axes[2], float)
+        toward = 1.0 if float(np.dot(camera_origin(camera) - c, n)) >= 0.0 else -1.0
+        prim = S.box(c - toward * BOARD_HALF_THICKNESS * n,
+                     (nxs * square / 2 + margin, nys * square / 2 + margin, BOARD_HALF_THICKNESS), mat, axes=axes)
         prims = S.pack([([prim], 0, -1)], False)
         out = render_tables(table, prims, 0, room_arr, room_mat, lights, shade, np.zeros((0, 3)))
         img = appearance.finish(out.img, table.valid[::2, ::2], look, camera, rng)

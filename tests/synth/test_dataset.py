@@ -162,3 +162,30 @@ def test_mixed_preset_uses_several_rigs():
     assert len({(s["camera_preset"], s["mount"]) for s in specs}) >= 3
     assert {s["modality"] for s in specs} == {"visible", "thermal"}
     assert {s["size"] for s in specs} == {640, 1024}
+
+
+def test_rendered_board_corners_sit_on_the_listed_corners(tmp_path):
+    """The printed face of a rendered board lies on the plane of the corners listed in corners.json: detected
+    corners agree with them to sub-pixel accuracy, with no systematic offset. (The board is a thin box; when it was
+    centred on the corner plane, the face towards the camera sat 2 mm nearer and close boards showed a parallax of
+    0.4-0.7 px: seed 1, views 1 and 9 had mean offsets (0.72, -0.38) and (0.53, 0.40) px.)"""
+    from omnitrack.camera.calibrate.corners import detect_corners, read_grey
+
+    out = run(None, SynthConfig(preset="boards", seed=1), tmp_path / "b", progress=False)
+    corners = json.loads((out / "boards" / "corners.json").read_text())
+    checked = 0
+    for v in corners["views"]:
+        if not v["complete"]:
+            continue
+        pts, how = detect_corners(read_grey(out / "boards" / v["image"]), tuple(corners["pattern"]))
+        if pts is None:
+            continue
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        truth = np.array(v["image_points"])
+        j = np.linalg.norm(pts[:, None] - truth[None], axis=2).argmin(axis=1)
+        d = pts - truth[j]
+        assert len(set(j.tolist())) == len(j)  # one detected corner per listed corner
+        assert np.linalg.norm(d.mean(axis=0)) < 0.15, (v["image"], d.mean(axis=0))
+        assert np.median(np.linalg.norm(d, axis=1)) < 0.25, (v["image"], np.median(np.linalg.norm(d, axis=1)))
+        checked += 1
+    assert checked >= 2
