@@ -28,7 +28,10 @@ patch around it correlates with its own 180° rotation (≈ +1; an edge gives �
 affine distortion of the board. A corner whose symmetry score is below ``MIN_SYMMETRY`` is searched for again
 around its position (the best-scoring point within ``0.45`` of the local square spacing, then ``cornerSubPix``);
 if it still fails, or lands on another corner, it is dropped from the view (the view keeps its other corners;
-the object points stay paired). A view losing more than ``MAX_DROPPED_FRACTION`` of its corners is rejected as an
+the object points stay paired). Then the grid check (:func:`grid_outliers`): every X-junction can still carry the
+wrong grid index — SB sometimes shifts part of a row by one junction on a close, strongly distorted board — so a
+corner further than ``GRID_TOL`` of the local square spacing from the quadratic map through its grid neighbours
+is dropped too, worst first. A view losing more than ``MAX_DROPPED_FRACTION`` of its corners is rejected as an
 inconsistent grid.
 """
 
@@ -49,6 +52,7 @@ FORMAT = "omnitrack-corners"
 UPSCALE_MAX_PIXELS = 1_000_000  # the ×2 upscaled SB attempt only runs on images up to this many pixels
 MIN_SYMMETRY = 0.8  # a corner patch must correlate at least this well with its 180° rotation
 MAX_DROPPED_FRACTION = 0.1  # a view that loses more corners than this to the corner check is rejected
+GRID_TOL = 0.4  # squares: a corner further than this from the smooth map through its grid neighbours is mislabelled (correct corners: at most 0.32 over the real VMRImage, Fisheye1_, Fisheye2_, mei and opencv-omnidir views, 0.31 on the closest synthetic boards; a corner shifted by one junction misses by 0.5–1)
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 
@@ -233,6 +237,61 @@ def _local_spacing(pts: np.ndarray, pattern) -> np.ndarray:
     return sp.ravel()
 
 
+def _neighbourhood_residuals(pts: np.ndarray, pattern, reach: int = 2) -> np.ndarray:
+    """Leave-one-out miss of each finite corner, in squares: its distance from the prediction of a quadratic map
+    grid index → pixel, ``u, v = poly2(i, j)`` (6 coefficients each), fitted to the finite corners within ``reach``
+    grid steps of it (itself left out; NaN with fewer than 7), over the shorter of the map's two grid steps at the
+    corner. Over a few squares a quadratic follows the bend and the changing spacing of a strongly distorted board;
+    a corner the detector put on the neighbouring junction misses by about one square."""
+    cols, rows = pattern
+    g = np.asarray(pts, dtype=np.float64).reshape(rows, cols, 2)
+    out = np.full((rows, cols), np.nan)
+    fin = np.all(np.isfinite(g), axis=2)
+    for r in range(rows):
+        for c in range(cols):
+            if not fin[r, c]:
+                continue
+            r0, r1, c0, c1 = max(0, r - reach), min(rows, r + reach + 1), max(0, c - reach), min(cols, c + reach + 1)
+            jj, ii = np.mgrid[r0:r1, c0:c1]
+            m = fin[r0:r1, c0:c1].copy()
+            m[r - r0, c - c0] = False
+            if m.sum() < 7:
+                continue
+            x, y = ii[m] - c, jj[m] - r  # grid offsets from the corner under test
+            V = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=1).astype(float)
+            coef, *_ = np.linalg.lstsq(V, g[r0:r1, c0:c1][m], rcond=None)
+            # the miss in units of the fitted square spacing at the corner (the shorter of the map's two steps)
+            step = min(float(np.linalg.norm(coef[1])), float(np.linalg.norm(coef[2])))
+            out[r, c] = float(np.linalg.norm(coef[0] - g[r, c])) / max(step, 1e-9)
+    return out.ravel()
+
+
+def grid_outliers(pts: np.ndarray, pattern, tol: float = GRID_TOL) -> np.ndarray:
+    """Mislabelled corners → NaN. The detectors occasionally shift part of a row by one junction on a strongly
+    distorted board (seen on close synthetic boards: accurate X-junctions with the wrong grid index, 25–37 px view
+    errors after calibration). The symmetry check cannot see it — every point is a junction — but the grid can:
+    each corner must lie within ``tol`` squares of the smooth map through its grid neighbours
+    (:func:`_neighbourhood_residuals`). One corner at a time is set to NaN — of the worst few, the one whose removal
+    leaves the grid most consistent — and the test repeated, so one bad corner does not condemn its neighbours."""
+    pts = np.asarray(pts, dtype=np.float64).copy()
+    for _ in range(len(pts)):
+        score = np.nan_to_num(_neighbourhood_residuals(pts, pattern), nan=0.0)
+        over = np.flatnonzero(score > tol)
+        if not len(over):
+            break
+        # a bad corner also pulls its neighbours' fits off: of the (up to 5) worst, drop the one whose removal
+        # leaves the smallest worst score (near the grid's edge the culprit is not always the worst itself)
+        best, best_rest = -1, np.inf
+        for i in over[np.argsort(-score[over], kind="stable")][:5]:
+            trial = pts.copy()
+            trial[i] = np.nan
+            rest = float(np.nanmax(np.nan_to_num(_neighbourhood_residuals(trial, pattern), nan=0.0)))
+            if rest < best_rest - 1e-12:
+                best, best_rest = int(i), rest
+        pts[best] = np.nan
+    return pts
+
+
 def check_corners(grey: np.ndarray, pts: np.ndarray, pattern) -> np.ndarray:
     """The corner check of the module docstring: returns the points with repaired corners moved and unrepairable
     ones set to NaN."""
@@ -316,10 +375,11 @@ def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
         if bad:
             last = bad
             continue
-        pts = check_corners(grey, pts, pattern)
+        pts = grid_outliers(check_corners(grey, pts, pattern), pattern)
         dropped = int(np.sum(~np.all(np.isfinite(pts), axis=1)))
         if dropped > MAX_DROPPED_FRACTION * n:
-            last = f"inconsistent grid: {dropped} of {n} corners are not checkerboard X-junctions"
+            last = (f"inconsistent grid: {dropped} of {n} corners are not checkerboard X-junctions or do not fit "
+                    f"the grid of their neighbours")
             continue
         return pts, name + (f" ({dropped} corner(s) dropped)" if dropped else "")
     return None, last
