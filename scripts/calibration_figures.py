@@ -126,6 +126,11 @@ def detection_table(D: Path, lines: list[str]):
         t = time.perf_counter()
         cs = C.detect_folder(files, pat, sq)
         td = time.perf_counter() - t
+        if len(cs.views) >= 3:  # what `omnitrack calibrate` fits: the views the others contradict set aside
+            from omnitrack.camera.calibrate import screen_views
+            from omnitrack.config.calibrate import CalibrateConfig
+
+            cs, _ = screen_views(cs, CalibrateConfig())
         meth = {}
         for v in cs.method.values():
             meth[v] = meth.get(v, 0) + 1

@@ -109,7 +109,10 @@ def run(ws: Workspace, cfg, images=None, corners=None, output=None, progress: bo
         failed = "; ".join(f"{k}: {v}" for k, v in list(cs.failed.items())[:3])
         raise InputDataError(f"only {len(cs.views)} usable board view(s) in {source}; calibration needs at least 3"
                              + (f" (failed: {failed})" if failed else ""))
+    before = set(cs.failed)
     chosen, fits = calibrate_corners(cs, cfg, heldout_folds=cfg.heldout_folds)
+    for name in set(cs.failed) - before:
+        log.warning("%s: set aside (%s)", name, cs.failed[name])
     rep = R.build_report(chosen, fits, cs.failed, cs.image_size, source, cfg.robust_loss, cs.method)
     cam = chosen.camera.replace(calibration={"source": "omnitrack calibrate", "model_selection": rep["selection"],
                                              "rms_px": chosen.rms, "n_views": len(chosen.views),

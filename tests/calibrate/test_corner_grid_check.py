@@ -56,3 +56,64 @@ def test_a_shifted_run_of_a_row_is_dropped_worst_first(close_views):
     assert not np.isfinite(out[4, 1]).any()
     assert int(np.sum(~np.all(np.isfinite(out), axis=2))) == 3  # the two lost corners and the mislabelled one
 
+
+
+def test_partial_boards_are_found_with_consistent_labels(tmp_path):
+    """Close views of `synth --preset boards` mostly leave the annulus: the visible part of the board is found,
+    its corners sit on the true corners, and its labels are the true board coordinates up to one grid motion
+    (rotation / reflection + translation: the part's own frame)."""
+    import json
+
+    from omnitrack.config.synth import SynthConfig
+    from omnitrack.stages.synth import run
+
+    out = run(None, SynthConfig(preset="boards", seed=1), tmp_path / "b", progress=False)
+    truth = {v["image"]: v for v in json.loads((out / "boards" / "corners.json").read_text())["views"]}
+    cs = C.detect_folder(C.list_images(out / "boards"), PATTERN, 1.0)
+    parts = [v for v in cs.views if cs.method[v.image].startswith("sb-partial")]
+    assert len(parts) >= 4 and len(cs.views) >= 6  # only 2 of the 12 views hold a whole board
+    for v in parts:
+        T = np.asarray(truth[v.image]["image_points"])
+        O = np.asarray(truth[v.image]["object_points"])[:, :2] / 0.06
+        d = np.linalg.norm(v.image_points[:, None] - T[None], axis=2)
+        j = d.argmin(axis=1)
+        assert d.min(axis=1).max() < 0.6, (v.image, d.min(axis=1).max())
+        # labels: one affine grid map with an integer rotation/reflection part sends them to the true ones
+        src = np.c_[v.object_points[:, :2], np.ones(len(j))]
+        M, *_ = np.linalg.lstsq(src, O[j], rcond=None)
+        np.testing.assert_allclose(src @ M, O[j], atol=1e-6)
+        np.testing.assert_allclose(np.abs(np.linalg.det(M[:2])), 1.0, atol=1e-6)
+
+
+def test_screen_views_sets_aside_mislabelled_views_and_gross_corners():
+    from omnitrack.camera.calibrate import screen_views
+    from omnitrack.camera.calibrate.corners import CornerSet, View
+    from omnitrack.camera.calibrate.synthetic import board_views
+    from omnitrack.config.calibrate import CalibrateConfig
+
+    cam = get_preset("hyperbolic", 640, "ceiling", 2.8)
+    cs, _ = board_views(cam, 10, pattern=(9, 6), square=30.0, sigma=0.2, rng=np.random.default_rng(4))
+    cfg = CalibrateConfig()
+    same, _ = screen_views(cs, cfg)
+    assert [v.image for v in same.views] == [v.image for v in cs.views] and not same.failed
+    views = list(cs.views)
+    # view 6: a column of junctions skipped — the columns after it labelled one too far left
+    v = views[6]
+    obj = v.object_points.copy()
+    skip = obj[:, 0] == 4 * 30.0  # the detector saw no junctions in column 4 ...
+    right = obj[:, 0] > 4 * 30.0  # ... and labelled the columns after it one to the left
+    obj[right, 0] -= 30.0
+    views[6] = View(v.image, v.image_points[~skip], obj[~skip])
+    # view 5: one corner on a background junction 15 px away
+    w = views[5]
+    pts = w.image_points.copy()
+    pts[7] += (15.0, 0.0)
+    views[5] = View(w.image, pts, w.object_points)
+    bad = CornerSet(cs.image_size, views, {}, {x.image: "sb" for x in views})
+    out, fit = screen_views(bad, cfg)
+    assert views[6].image in out.failed and "inconsistent with the other views" in out.failed[views[6].image]
+    assert [x.image for x in out.views] == [x.image for i, x in enumerate(views) if i != 6]
+    five = next(x for x in out.views if x.image == w.image)
+    assert len(five.image_points) == len(w.image_points) - 1
+    assert "1 corner(s) set aside" in out.method[w.image]
+    assert fit.rms < 0.3  # what is left fits at the noise level (σ = 0.2 px per coordinate)

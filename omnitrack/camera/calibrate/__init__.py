@@ -22,6 +22,11 @@ from .bundle import Data, Solution
 from .corners import CornerSet, View
 
 MIN_VIEWS = 3
+VIEW_OUTLIER_SHARE = 0.25  # a view with more of its corners outliers of a first robust fit is set aside (screen_views) ...
+VIEW_MEDIAN_FACTOR = 4.0  # ... as is one whose median corner error exceeds this × the views' median ...
+VIEW_MEDIAN_MIN_PX = 0.75  # ... and this many pixels
+CORNER_GROSS_PX = 5.0  # a corner off by more than this after the first fit ...
+CORNER_GROSS_FACTOR = 20.0  # ... and this × the median error is no measurement of the board (screen_views)
 
 
 @dataclass
@@ -135,6 +140,59 @@ def fit_scaramuzza(cs: CornerSet, cfg, heldout: bool = False, heldout_folds: int
                                     **_protocol(heldout, data.n_views, heldout_folds)})
 
 
+def screen_views(cs: CornerSet, cfg, max_rounds: int = 5) -> tuple[CornerSet, FitResult]:
+    """Set aside what the other views contradict, after a skew-free Mei fit with the robust loss:
+
+    - a view more than ``VIEW_OUTLIER_SHARE`` of whose corners the robust pass marks as outliers, or whose median
+      corner error exceeds ``VIEW_MEDIAN_FACTOR`` × the views' median and ``VIEW_MEDIAN_MIN_PX`` — its labels are
+      wrong (a part of a board with a skipped column of junctions fits half its corners and misses the rest by
+      tens of pixels) — moves to ``failed`` with the reason and the fit is repeated (worst view first, at most
+      ``max_rounds`` views, never below ``MIN_VIEWS``);
+    - then a single corner that misses by more than ``CORNER_GROSS_PX`` (and ``CORNER_GROSS_FACTOR`` × the median
+      error) is no measurement of the board (a junction of the background the detector took for a board corner):
+      it is removed from its view, the view's detector note says how many, and the fit is repeated once.
+
+    Sets without such views and corners (every reference set here) are unchanged. Returns the screened corner set
+    and its fit."""
+    from dataclasses import replace
+
+    from .corners import View
+
+    fit = fit_mei(cs, cfg, False)
+    for _ in range(max_rounds):
+        if len(cs.views) <= MIN_VIEWS:
+            break
+        e, v_of = fit.solution.err, fit.data.view
+        out_share = np.array([float(np.mean(~fit.solution.inliers[v_of == v])) for v in range(len(cs.views))])
+        med = np.array([float(np.median(e[v_of == v])) for v in range(len(cs.views))])
+        lim = max(VIEW_MEDIAN_MIN_PX, VIEW_MEDIAN_FACTOR * float(np.median(med)))
+        badness = np.maximum(out_share / VIEW_OUTLIER_SHARE, med / lim)
+        w = int(np.argmax(badness))
+        if badness[w] <= 1.0:
+            break
+        name = cs.views[w].image
+        why = (f"corners inconsistent with the other views after a first fit: {out_share[w]:.0%} of them outliers, "
+               f"median error {med[w]:.2f} px against {np.median(med):.2f} px over the views (mislabelled corners?); "
+               f"check its overlay")
+        cs = replace(cs, views=[v for i, v in enumerate(cs.views) if i != w], failed={**cs.failed, name: why})
+        fit = fit_mei(cs, cfg, False)
+    e, v_of = fit.solution.err, fit.data.view
+    gross = (e > max(CORNER_GROSS_PX, CORNER_GROSS_FACTOR * float(np.median(e)))) & ~fit.solution.inliers
+    if gross.any():
+        views, method = [], dict(cs.method)
+        for v, view in enumerate(cs.views):
+            g = gross[v_of == v]
+            if g.any() and (~g).sum() >= 6:
+                views.append(View(view.image, view.image_points[~g], view.object_points[~g]))
+                method[view.image] = f"{method.get(view.image, 'corners file')}; {int(g.sum())} corner(s) set aside " \
+                                     f"after the fit (off by > {CORNER_GROSS_PX:g} px)"
+            else:
+                views.append(view)
+        cs = replace(cs, views=views, method=method)
+        fit = fit_mei(cs, cfg, False)
+    return cs, fit
+
+
 def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> tuple[FitResult, dict[str, FitResult]]:
     """Calibrate from detected corners with the ``calibrate`` config section ``cfg`` → (the chosen fit, every fit
     made by name).
@@ -143,7 +201,8 @@ def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> t
     ``"auto"`` fits Mei with s = 0, Mei with the skew free and Scaramuzza, each with held-out errors,
     and keeps the lowest held-out RMS (so the skew is only kept when it generalises to unseen views).
     ``heldout_folds``: folds over views of that comparison (None or 0 = leave-one-view-out; k folds need k refits
-    per model instead of one per view). The skew-free Mei fit seeds the fit with the skew free.
+    per model instead of one per view). The skew-free Mei fit seeds the fit with the skew free. Views the others
+    contradict are set aside first (:func:`screen_views`); they are added to ``cs.failed`` with the reason.
     """
     if len(cs.views) < MIN_VIEWS:
         raise InputDataError(f"only {len(cs.views)} usable board view(s); calibration needs at least {MIN_VIEWS} — "
@@ -151,9 +210,14 @@ def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> t
     for v in cs.views:
         if len(v.image_points) < 6:
             raise InputDataError(f"view {v.image} has {len(v.image_points)} corners; a view needs at least 6")
+    screened, first = screen_views(cs, cfg)
+    for name, why in screened.failed.items():  # the caller's corner set learns what was set aside
+        cs.failed.setdefault(name, why)
+    cs.method.update(screened.method)
+    cs = screened
     model = cfg.model
     if model == "mei":
-        r = fit_mei(cs, cfg, cfg.fit_skew)
+        r = first if not cfg.fit_skew else fit_mei(cs, cfg, True, init=first)
         return r, {"mei": r}
     if model == "scaramuzza":
         r = fit_scaramuzza(cs, cfg)

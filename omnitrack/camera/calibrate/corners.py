@@ -38,6 +38,7 @@ inconsistent grid.
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -52,6 +53,9 @@ FORMAT = "omnitrack-corners"
 UPSCALE_MAX_PIXELS = 1_000_000  # the ×2 upscaled SB attempt only runs on images up to this many pixels
 MIN_SYMMETRY = 0.8  # a corner patch must correlate at least this well with its 180° rotation
 MAX_DROPPED_FRACTION = 0.1  # a view that loses more corners than this to the corner check is rejected
+PARTIAL_MIN_FRACTION = 0.3  # a partial view must keep at least this share of the board's corners ...
+PARTIAL_MIN_CORNERS = 12  # ... and at least this many
+PARTIAL_MAX_DROPPED = 0.25  # a part may lose this share to the checks (its corners near the rim are often blurred)
 GRID_TOL = 0.4  # squares: a corner further than this from the smooth map through its grid neighbours is mislabelled (correct corners: at most 0.32 over the real VMRImage, Fisheye1_, Fisheye2_, mei and opencv-omnidir views, 0.31 on the closest synthetic boards; a corner shifted by one junction misses by 0.5–1)
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
@@ -366,28 +370,81 @@ def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
         if name == "sb-x2":
             # the ×2 image was sampled at pixel centres: x_orig = (x_2 + 0.5) / 2 - 0.5
             pts = pts + (0.5 / 2.0 - 0.5)
-        bad = _grid_ok(pts, pattern)
-        if bad:
-            last = bad
+        pts, why = _validated(grey, pts, pattern)
+        if pts is None:
+            last = why
             continue
-        pts = _refine(grey, pts, pattern)
-        bad = _grid_ok(pts, pattern)
-        if bad:
-            last = bad
-            continue
-        pts = grid_outliers(check_corners(grey, pts, pattern), pattern)
-        dropped = int(np.sum(~np.all(np.isfinite(pts), axis=1)))
-        if dropped > MAX_DROPPED_FRACTION * n:
-            last = (f"inconsistent grid: {dropped} of {n} corners are not checkerboard X-junctions or do not fit "
-                    f"the grid of their neighbours")
-            continue
-        return pts, name + (f" ({dropped} corner(s) dropped)" if dropped else "")
+        return pts, name + why
     return None, last
 
 
+def _validated(grey: np.ndarray, pts: np.ndarray, pattern,
+               max_dropped: float = MAX_DROPPED_FRACTION) -> tuple[np.ndarray | None, str]:
+    """The checks every detection goes through: a sane grid, sub-pixel refinement, the corner check and the grid
+    check. Returns ``(points with dropped corners NaN, " (k corner(s) dropped)" or "")`` or ``(None, reason)``."""
+    n = int(pattern[0]) * int(pattern[1])
+    bad = _grid_ok(pts, pattern)
+    if bad:
+        return None, bad
+    pts = _refine(grey, pts, pattern)
+    bad = _grid_ok(pts, pattern)
+    if bad:
+        return None, bad
+    pts = grid_outliers(check_corners(grey, pts, pattern), pattern)
+    dropped = int(np.sum(~np.all(np.isfinite(pts), axis=1)))
+    if dropped > max_dropped * n:
+        return None, (f"inconsistent grid: {dropped} of {n} corners are not checkerboard X-junctions or do not "
+                      f"fit the grid of their neighbours")
+    return pts, (f" ({dropped} corner(s) dropped)" if dropped else "")
+
+
+def detect_partial(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarray | None, tuple[int, int], str]:
+    """The visible part of a board that leaves the image or the mirror annulus — most close views of an omni
+    camera: ``cv2.findChessboardCornersSBWithMeta`` with ``CALIB_CB_LARGER`` from a small seed pattern returns the
+    largest grid it can grow. Returns ``(points (c·r, 2) row-major, (c, r), method)`` or ``(None, (0, 0), reason)``.
+
+    Which part of the board it is, and so the board coordinates of its corners, is unknown — but each view has
+    its own pose, so the part's corners in a frame of its own (:func:`board_points` of ``(c, r)``) constrain the
+    camera exactly as well. The part must fit inside the board (either way round) and keep at least
+    ``PARTIAL_MIN_FRACTION`` of its corners after the same checks as a whole board (losing up to
+    ``PARTIAL_MAX_DROPPED`` to them). Local checks cannot see every mislabelled part (SB once skipped a column of
+    junctions on a close synthetic board, the grid otherwise regular), so the calibration screens its views
+    afterwards (:func:`omnitrack.camera.calibrate.screen_views`)."""
+    import cv2
+
+    cols, rows = int(pattern[0]), int(pattern[1])
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY | cv2.CALIB_CB_LARGER
+    need = max(PARTIAL_MIN_CORNERS, int(math.ceil(PARTIAL_MIN_FRACTION * cols * rows)))
+    last = "no part of a board of this pattern found"
+    for seed in ((4, 3), (3, 4)):
+        if seed[0] > max(cols, rows) or seed[1] > max(cols, rows):
+            continue
+        ok, c, meta = cv2.findChessboardCornersSBWithMeta(grey, seed, flags=flags)
+        if not ok or meta is None or meta.size == 0:
+            continue
+        sub = (int(meta.shape[1]), int(meta.shape[0]))  # meta is rows × cols
+        c = c.reshape(-1, 2).astype(np.float64)
+        if len(c) != sub[0] * sub[1]:
+            continue
+        if not ((sub[0] <= cols and sub[1] <= rows) or (sub[0] <= rows and sub[1] <= cols)):
+            last = f"the grid found ({sub[0]}x{sub[1]}) is larger than the board ({cols}x{rows}); check --pattern"
+            continue
+        pts, why = _validated(grey, c, sub, PARTIAL_MAX_DROPPED)
+        if pts is None:
+            last = why
+            continue
+        kept = int(np.all(np.isfinite(pts), axis=1).sum())
+        if kept < need:
+            last = f"only {kept} checked corners of a {sub[0]}x{sub[1]} part of the board ({need} needed)"
+            continue
+        return pts, sub, f"sb-partial {sub[0]}x{sub[1]}" + why
+    return None, (0, 0), last
+
+
 def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: float,
-                  progress: bool = False) -> CornerSet:
-    """Detect the board in every image; views that fail are kept in ``failed`` with the reason."""
+                  progress: bool = False, partial: bool = True) -> CornerSet:
+    """Detect the board in every image; views that fail are kept in ``failed`` with the reason. ``partial``: an
+    image without a whole board is searched for the visible part of one (:func:`detect_partial`)."""
     size = None
     views, failed, method = [], {}, {}
     it: Iterable[Path] = images
@@ -412,11 +469,18 @@ def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: floa
             failed[p.name] = f"image size {hw[0]}x{hw[1]} differs from the first image's {size[0]}x{size[1]}"
             continue
         pts, how = detect_corners(grey, pattern)
+        view_obj = obj
+        if pts is None and partial:
+            part, sub, how_p = detect_partial(grey, pattern)
+            if part is not None:
+                pts, how, view_obj = part, how_p, board_points(sub, square)
+            else:
+                how = f"{how}; {how_p}"
         if pts is None:
             failed[p.name] = how
             continue
         keep = np.all(np.isfinite(pts), axis=1)
-        views.append(View(p.name, pts[keep], obj[keep]))
+        views.append(View(p.name, pts[keep], view_obj[keep]))
         method[p.name] = how
     return CornerSet(size or (0, 0), views, failed, method)
 
