@@ -206,7 +206,7 @@ def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> t
     """
     if len(cs.views) < MIN_VIEWS:
         raise InputDataError(f"only {len(cs.views)} usable board view(s); calibration needs at least {MIN_VIEWS} — "
-                             f"add images where the whole board is visible")
+                             f"add images where the board (or most of it) is visible")
     for v in cs.views:
         if len(v.image_points) < 6:
             raise InputDataError(f"view {v.image} has {len(v.image_points)} corners; a view needs at least 6")
