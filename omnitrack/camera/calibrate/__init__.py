@@ -223,7 +223,7 @@ def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> t
         r = fit_scaramuzza(cs, cfg)
         return r, {"scaramuzza": r}
     if model == "auto":
-        mei = fit_mei(cs, cfg, False, heldout=True, heldout_folds=heldout_folds)
+        mei = fit_mei(cs, cfg, False, heldout=True, init=first, heldout_folds=heldout_folds)
         fits = {"mei": mei,
                 "mei+skew": fit_mei(cs, cfg, True, heldout=True, init=mei, heldout_folds=heldout_folds),
                 "scaramuzza": fit_scaramuzza(cs, cfg, heldout=True, heldout_folds=heldout_folds)}
