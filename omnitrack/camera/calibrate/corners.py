@@ -474,7 +474,7 @@ def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: floa
             part, sub, how_p = detect_partial(grey, pattern)
             if part is not None:
                 pts, how, view_obj = part, how_p, board_points(sub, square)
-            else:
+            elif how_p != how:
                 how = f"{how}; {how_p}"
         if pts is None:
             failed[p.name] = how
