@@ -210,14 +210,17 @@ def calibrate_corners(cs: CornerSet, cfg, heldout_folds: int | None = None) -> t
     for v in cs.views:
         if len(v.image_points) < 6:
             raise InputDataError(f"view {v.image} has {len(v.image_points)} corners; a view needs at least 6")
-    screened, first = screen_views(cs, cfg)
+    try:
+        screened, first = screen_views(cs, cfg)
+    except InputDataError:  # no Mei fit to screen with (the Scaramuzza fit may still succeed): calibrate unscreened
+        screened, first = cs, None
     for name, why in screened.failed.items():  # the caller's corner set learns what was set aside
         cs.failed.setdefault(name, why)
     cs.method.update(screened.method)
     cs = screened
     model = cfg.model
     if model == "mei":
-        r = first if not cfg.fit_skew else fit_mei(cs, cfg, True, init=first)
+        r = first if first is not None and not cfg.fit_skew else fit_mei(cs, cfg, bool(cfg.fit_skew), init=first)
         return r, {"mei": r}
     if model == "scaramuzza":
         r = fit_scaramuzza(cs, cfg)
