@@ -30,9 +30,14 @@ around its position (the best-scoring point within ``0.45`` of the local square 
 if it still fails, or lands on another corner, it is dropped from the view (the view keeps its other corners;
 the object points stay paired). Then the grid check (:func:`grid_outliers`): every X-junction can still carry the
 wrong grid index — SB sometimes shifts part of a row by one junction on a close, strongly distorted board — so a
-corner further than ``GRID_TOL`` of the local square spacing from the quadratic map through its grid neighbours
-is dropped too, worst first. A view losing more than ``MAX_DROPPED_FRACTION`` of its corners is rejected as an
-inconsistent grid.
+corner more than ``GRID_TOL`` squares from the quadratic map through its grid neighbours is dropped too, one at a
+time (of the worst few, the one whose removal leaves the grid most consistent). A view losing more than
+``MAX_DROPPED_FRACTION`` of its corners is rejected as an inconsistent grid.
+
+Partial boards (:func:`detect_partial`, used by :func:`detect_folder` when an image holds no whole board): the
+visible part of a board that leaves the image or the mirror annulus, in a board frame of its own, through the same
+checks. Labels of a part can be wrong in ways no local check sees; the calibration screens its views afterwards
+(:func:`omnitrack.camera.calibrate.screen_views`).
 """
 
 
@@ -56,7 +61,7 @@ MAX_DROPPED_FRACTION = 0.1  # a view that loses more corners than this to the co
 PARTIAL_MIN_FRACTION = 0.3  # a partial view must keep at least this share of the board's corners ...
 PARTIAL_MIN_CORNERS = 12  # ... and at least this many
 PARTIAL_MAX_DROPPED = 0.25  # a part may lose this share to the checks (its corners near the rim are often blurred)
-GRID_TOL = 0.4  # squares: a corner further than this from the smooth map through its grid neighbours is mislabelled (correct corners: at most 0.32 over the real VMRImage, Fisheye1_, Fisheye2_, mei and opencv-omnidir views, 0.31 on the closest synthetic boards; a corner shifted by one junction misses by 0.5–1)
+GRID_TOL = 0.4  # squares: a corner further than this from the smooth map through its grid neighbours is mislabelled (correct corners: at most 0.32 over the real VMRImage, Fisheye1_, Fisheye2_, mei and opencv-omnidir views, 0.31 on the closest synthetic boards; a corner shifted by one junction misses by 0.5–1.9)
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 
