@@ -367,7 +367,6 @@ def detect_corners(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
         attempts.append(("sb-x2", lambda: sb(cv2.resize(grey, None, fx=2.0, fy=2.0,
                                                         interpolation=cv2.INTER_CUBIC), 2.0)))
     last = "no board of this pattern found"
-    n = pattern[0] * pattern[1]
     for name, fn in attempts:
         pts = fn()
         if pts is None:
@@ -447,9 +446,9 @@ def detect_partial(grey: np.ndarray, pattern: tuple[int, int]) -> tuple[np.ndarr
 
 
 def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: float,
-                  progress: bool = False, partial: bool = True) -> CornerSet:
-    """Detect the board in every image; views that fail are kept in ``failed`` with the reason. ``partial``: an
-    image without a whole board is searched for the visible part of one (:func:`detect_partial`)."""
+                  progress: bool = False) -> CornerSet:
+    """Detect the board in every image; views that fail are kept in ``failed`` with the reason. An image without
+    a whole board is searched for the visible part of one (:func:`detect_partial`)."""
     size = None
     views, failed, method = [], {}, {}
     it: Iterable[Path] = images
@@ -475,7 +474,7 @@ def detect_folder(images: Sequence[Path], pattern: tuple[int, int], square: floa
             continue
         pts, how = detect_corners(grey, pattern)
         view_obj = obj
-        if pts is None and partial:
+        if pts is None:
             part, sub, how_p = detect_partial(grey, pattern)
             if part is not None:
                 pts, how, view_obj = part, how_p, board_points(sub, square)
