@@ -958,48 +958,121 @@ def _acc_vote(acc, pos, mag, k):
 
 
 # ------------------------------------------------------------------------------- the whole scan in one call
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
-def _cell_run(S, cells2, cn, uu, ra, rb, edges, ma, mb, ncols, block, k, refl, band):
-    """Cells ``[ma, mb)`` of cell row ``uu`` (``0 <= ma < mb <= ncols``) as :func:`_cell_row` forms them (same
-    arithmetic, bit for bit), with their wrap copies: the ring band at the run's column edges, then differences."""
-    for m in range(ma, mb + 1):
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN):
+    """Every cell of one scan row, bin planes with the columns contiguous: ``CT[uu, c, m]`` for cell row ``uu``,
+    bin ``c`` (reflected on a radial flip), cell column ``m < ncols``, then ``block + span`` wrap copies of the
+    first columns, and the cells' squared norms ``CN[uu, m]`` (same wrap). Ring boundary ``u`` (``bnd[u]``) is read
+    once at the column edges, bin-major, and shared by the two cell rows it separates (``BB``: two ``(k, ncols +
+    1)`` float64 buffers); each cell is ``float32((S[b1, e1] − S[b0, e1]) − (S[b1, e0] − S[b0, e0]))``, the
+    arithmetic of :func:`scan_row`'s cells."""
+    z = bnd[0]
+    pv = BB[0]
+    for m in range(ncols + 1):
         e = edges[m]
-        o = (m - ma) * k
         for c in range(k):
-            band[o + c] = S[rb, e, c] - S[ra, e, c]
-    row = cells2[uu]
-    base = ma * k
-    for j in range((mb - ma) * k):
-        row[base + j] = np.float32(band[j + k] - band[j])
-    if refl:
-        for m in range(ma, mb):
-            o = m * k
-            for c in range(k // 2):
-                t = row[o + c]
-                row[o + c] = row[o + k - 1 - c]
-                row[o + k - 1 - c] = t
-    for m in range(ma, mb):
-        o = m * k
-        q = np.float32(0.0)
-        for c in range(k):
-            q += row[o + c] * row[o + c]
-        cn[uu, m] = q
-        if m < block:
+            pv[c, m] = S[z, e, c]
+    for u in range(ncr):
+        uu = ncr - 1 - u if flip_r else u
+        z = bnd[u + 1]
+        prev = BB[u % 2]
+        cur = BB[(u + 1) % 2]
+        for m in range(ncols + 1):  # the next boundary (the one read of S per boundary and edge)
+            e = edges[m]
             for c in range(k):
-                row[(ncols + m) * k + c] = row[o + c]
-            cn[uu, ncols + m] = q
+                cur[c, m] = S[z, e, c]
+        nrm = CN[uu]
+        for m in range(ncols):
+            nrm[m] = 0.0
+        for c in range(k):
+            cc = cur[c]
+            pc = prev[c]
+            for m in range(ncols + 1):  # the band between the two boundaries, in place of the previous one
+                pc[m] = cc[m] - pc[m]
+            row = CT[uu, k - 1 - c if refl else c]
+            for m in range(ncols):
+                v = np.float32(pc[m + 1] - pc[m])
+                row[m] = v
+                nrm[m] += v * v
+        for i in range(block + span):
+            mm = i % ncols
+            for c in range(k):
+                CT[uu, c, ncols + i] = CT[uu, c, mm]
+            nrm[ncols + i] = nrm[mm]
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _block_row_values(CT, CN, u0, ncols, block, k, hys, cl, eps2, sc, q, T):
+    """The normalised blocks of one block row (cell rows ``u0 … u0 + block − 1``) at every block column ``m <
+    ncols``, one row of ``T`` per block dimension ``j = (du·block + dv)·k + c`` (the weights' order): L2-scaled,
+    and with ``hys`` clipped at ``cl``, with the inverse of the second norm (L2-Hys) left in ``q[m]`` for the caller
+    to apply to the dot products. Every loop runs along the columns (vectorised)."""
+    for m in range(ncols):
+        sc[m] = 0.0
+    for du in range(block):
+        nrm = CN[u0 + du]
+        for dv in range(block):
+            for m in range(ncols):
+                sc[m] += nrm[m + dv]
+    for m in range(ncols):
+        sc[m] = np.float32(1.0) / np.sqrt(sc[m] + eps2)
+        q[m] = 0.0
+    j = 0
+    for du in range(block):
+        for dv in range(block):
+            for c in range(k):
+                src = CT[u0 + du, c, dv:dv + ncols]
+                dst = T[j]
+                if hys:
+                    for m in range(ncols):
+                        t = min(src[m] * sc[m], cl)
+                        dst[m] = t
+                        q[m] += t * t
+                else:
+                    for m in range(ncols):
+                        dst[m] = src[m] * sc[m]
+                j += 1
+    if hys:
+        for m in range(ncols):
+            q[m] = np.float32(1.0) / np.sqrt(q[m] + eps2)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _accumulate_block_row(Wb, T, D, q, hys, ncols, nba, bstride, R):
+    """Adds one block row's share to the score of the window at every start column: ``D = Wb @ T`` (one matrix
+    product: block column m's dot product with each of the ``nba`` weight blocks), scaled by ``q`` under L2-Hys,
+    and ``R[m0] += Σ_ba D[ba, (m0 + ba·bstride) mod ncols]``."""
+    np.dot(Wb, T, D)
+    for ba in range(nba):
+        d = D[ba]
+        if hys:
+            for m in range(ncols):
+                d[m] *= q[m]
+        off = ba * bstride
+        lim = ncols - off if off < ncols else 0
+        for m in range(lim):
+            R[m] += d[m + off]
+        for m in range(lim, ncols):
+            R[m] += d[(m + off) % ncols]
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
 def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, b, stage1,
                    t1, out):
     """Every row of a scan in one call: the scores of :func:`scan_row` for row ``r`` (``rows[r] = (i0, i1,
-    ncols, ·)``, windows ``offsets[r]:offsets[r + 1]`` of ``starts`` / ``out``), with scratch buffers allocated
-    once. Same cascade and the same per-window arithmetic; stage 1 runs over all the row's windows first, then the
-    cells the surviving windows need (and no others) are formed in contiguous column runs (one pass over the
-    integral histogram per run instead of one scattered read per cell), then their blocks block row by block row,
-    then their full scores. Rows are visited in order of their inner ring (consecutive rows then read overlapping
-    ring bands of ``S`` while they are still in cache); each row's scores do not depend on the order."""
+    ncols, ·)``, windows ``offsets[r]:offsets[r + 1]`` of ``starts`` / ``out``), up to float32 rounding.
+
+    Laid out for the vector unit: a row's cells are formed once, bin plane by bin plane with the columns
+    contiguous (:func:`_row_cells`); each block row's normalised blocks at every block column likewise
+    (:func:`_block_row_values`); their dot products with the weights are one matrix product per block row, and a
+    window's score is a sum of shifted rows of it (:func:`_accumulate_block_row`). So the work is per column,
+    not per window: the window at every start column is scored, and ``out`` takes those at ``starts``.
+
+    Cascade (``stage1`` not empty): the stage-1 block rows are summed first and a window whose partial score + b
+    is below ``t1`` scores −inf, as in :func:`scan_row`; a row's other block rows are skipped when none of its
+    windows passes. (Here the cascade saves little work: scoring only the survivors would need gathered reads
+    that do not vectorise and cost more than the full row — measured 16.1 against 11.9 ms per frame.) Rows are
+    visited in order of their inner ring."""
     k = S.shape[2]
     na = S.shape[1] - 1
     nr = S.shape[0] - 1
@@ -1009,33 +1082,36 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     blen = W.shape[2]
     span = (nba - 1) * bstride + 1
     maxc = 1
-    maxw = 1
     for r in range(rows.shape[0]):
         maxc = max(maxc, rows[r, 2])
-        maxw = max(maxw, offsets[r + 1] - offsets[r])
-    cells = np.empty((ncr, maxc + block, k), np.float32)
-    cn = np.zeros((ncr, maxc + block), np.float32)
+    ext = maxc + span + block
+    CT = np.zeros((ncr, k, ext), np.float32)
+    CN = np.zeros((ncr, ext), np.float32)
+    sc = np.empty(ext, np.float32)
+    q = np.empty(ext, np.float32)
+    R = np.empty(ext, np.float32)
+    P1 = np.empty(ext, np.float32)
     edges = np.empty(maxc + 1, np.int64)
-    ra = np.empty(ncr, np.int64)
-    rb = np.empty(ncr, np.int64)
+    BB = np.empty((2, k, maxc + 1), np.float64)
+    bnd = np.empty(ncr + 1, np.int64)
     is1 = np.zeros(nbr, np.bool_)
     for t in range(stage1.shape[0]):
         is1[stage1[t]] = True
     cascade = stage1.shape[0] > 0
-    need_row = np.zeros(ncr, np.bool_)  # cell rows formed whole for every window (stage 1, or all without)
+    order_br = np.empty(nbr, np.int64)  # stage-1 block rows first
+    n1 = 0
     for br in range(nbr):
-        if cascade and not is1[br]:
-            continue
-        for du in range(block):
-            need_row[br * bstride + du] = True
-    band = np.empty((maxc + 1) * k, np.float64)
-    G = np.empty((nbr, maxc + span, blen), np.float32)
-    mark = np.zeros(maxc, np.bool_)
-    bmark = np.zeros(maxc + span, np.bool_)
-    surv = np.empty(maxw, np.int64)
-    part = np.empty(maxw, np.float32)
+        if is1[br]:
+            order_br[n1] = br
+            n1 += 1
+    p = n1
+    for br in range(nbr):
+        if not is1[br]:
+            order_br[p] = br
+            p += 1
     eps2 = np.float32(eps * eps)
-    Wf = W.reshape(nbr, nba * blen)
+    cl = np.float32(clip)
+    hys = clip < 1.0
     order = np.argsort(rows[:, 0], kind="mergesort")
     for ri in range(rows.shape[0]):
         r = order[ri]
@@ -1044,102 +1120,41 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
         ncols = rows[r, 2]
         o0 = offsets[r]
         nw = offsets[r + 1] - o0
-        ntot = ncols + span
-        cells2 = cells.reshape(ncr, (maxc + block) * k)
+        if nw == 0:
+            continue
         for m in range(ncols + 1):
             edges[m] = (2 * m * na + ncols) // (2 * ncols)
-        for u in range(ncr):
-            uu = ncr - 1 - u if flip_r else u
-            ra[uu] = min(max(i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5)), 0), nr)
-            rb[uu] = min(max(i0 + int(math.floor((u + 1) * (i1 - i0) / ncr + 0.5)), 0), nr)
-        for uu in range(ncr):
-            if need_row[uu]:
-                _cell_run(S, cells2, cn, uu, ra[uu], rb[uu], edges, 0, ncols, ncols, block, k, refl, band)
-        Gf = G.reshape(nbr, (maxc + span) * blen)
-        for br in range(nbr):
-            if cascade and not is1[br]:
-                continue
-            for mm in range(ntot):
-                _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2)
-        # stage 1 (or, without a cascade, the whole score) of every window
-        ns = 0
+        for u in range(ncr + 1):
+            bnd[u] = min(max(i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5)), 0), nr)
+        _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN)
+        for m in range(ncols):
+            R[m] = 0.0
+        T = np.empty((blen, ncols), np.float32)
+        D = np.empty((nba, ncols), np.float32)
+        alive = True
+        for pi in range(nbr):
+            if cascade and pi == n1:  # stage 1 summed: keep the partial scores; stop if no window passes
+                alive = False
+                for m in range(ncols):
+                    P1[m] = R[m]
+                for n in range(nw):
+                    if R[starts[o0 + n]] + b >= t1:
+                        alive = True
+                        break
+                if not alive:
+                    break
+            br = order_br[pi]
+            _block_row_values(CT, CN, br * bstride, ncols, block, k, hys, cl, eps2, sc, q, T)
+            _accumulate_block_row(W[br], T, D, q, hys, ncols, nba, bstride, R)
+        if cascade and n1 == nbr:
+            for m in range(ncols):
+                P1[m] = R[m]
         for n in range(nw):
             m0 = starts[o0 + n]
-            acc = np.float32(0.0)
-            for br in range(nbr):
-                if cascade and not is1[br]:
-                    continue
-                if bstride == 1:
-                    wv = Wf[br]
-                    gv = Gf[br, m0 * blen:(m0 + nba) * blen]
-                    for j in range(nba * blen):
-                        acc += wv[j] * gv[j]
-                else:
-                    for ba in range(nba):
-                        m = m0 + ba * bstride
-                        for j in range(blen):
-                            acc += W[br, ba, j] * G[br, m, j]
-            if cascade and acc + b < t1:
+            if cascade and (not alive or P1[m0] + b < t1):
                 out[o0 + n] = -np.inf
-                continue
-            if not cascade:
-                out[o0 + n] = acc + b
-                continue
-            surv[ns] = n
-            part[ns] = acc
-            ns += 1
-        if ns == 0:
-            continue
-        # the cells the survivors need, in contiguous runs per cell row
-        for m in range(ncols):
-            mark[m] = False
-        for s in range(ns):
-            m0 = starts[o0 + surv[s]]
-            for dv in range(span + block - 1):
-                mark[(m0 + dv) % ncols] = True
-        for uu in range(ncr):
-            if need_row[uu]:
-                continue
-            m = 0
-            while m < ncols:
-                if not mark[m]:
-                    m += 1
-                    continue
-                ma = m
-                while m < ncols and mark[m]:
-                    m += 1
-                _cell_run(S, cells2, cn, uu, ra[uu], rb[uu], edges, ma, m, ncols, block, k, refl, band)
-        # the blocks the survivors need, block row by block row (a plain sweep over the marked block columns)
-        for mm in range(ntot):
-            bmark[mm] = False
-        for s in range(ns):
-            m0 = starts[o0 + surv[s]]
-            for ba in range(nba):
-                bmark[m0 + ba * bstride] = True
-        for br in range(nbr):
-            if is1[br]:
-                continue
-            for mm in range(ntot):
-                if bmark[mm]:
-                    _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2)
-        for s in range(ns):
-            n = surv[s]
-            m0 = starts[o0 + n]
-            acc = part[s]
-            for br in range(nbr):
-                if is1[br]:
-                    continue
-                if bstride != 1:
-                    for ba in range(nba):
-                        m = m0 + ba * bstride
-                        for j in range(blen):
-                            acc += W[br, ba, j] * G[br, m, j]
-                else:
-                    wv = Wf[br]
-                    gv = Gf[br, m0 * blen:(m0 + nba) * blen]
-                    for j in range(nba * blen):
-                        acc += wv[j] * gv[j]
-            out[o0 + n] = acc + b
+            else:
+                out[o0 + n] = R[m0] + b
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
