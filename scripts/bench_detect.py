@@ -31,6 +31,9 @@ def main(argv=None) -> int:
     ap.add_argument("--modalities", default="visible,thermal")
     ap.add_argument("--model", action="append", default=[], metavar="METHOD=DIR",
                     help="model folder of a method instead of WS/models/<method> (repeatable)")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="passes over the frames per method; the table gives the fastest pass by CPU time (the "
+                         "machine may be shared: the fastest pass is the one least disturbed)")
     ap.add_argument("--out", type=Path, default=Path("bench-results/detect.md"))
     args = ap.parse_args(argv)
 
@@ -98,15 +101,23 @@ def main(argv=None) -> int:
             frames = [gray_of(im, getattr(getattr(scanner, "ex", None), "spec", None)) for im in raw]  # as the detect stage reads them
             kind = "colour" if frames[0].ndim == 3 else "gray"
             scanner.detect(frames[0])  # JIT warm-up / OpenCV init
-            tm: dict[str, float] = {}
-            t0 = time.perf_counter()
-            c0 = time.process_time()
-            n_det = 0
-            for g in frames:
-                b, _, _ = scanner.detect(g, tm)
-                n_det += len(b)
-            el = time.perf_counter() - t0
-            cpu = time.process_time() - c0
+            # every BLAS now loaded (scipy's, which the scan kernel's matrix products call, loads with numba's
+            # first np.dot) runs on one thread too
+            threadpool_limits(1)
+            best = None
+            for _ in range(max(1, args.repeat)):
+                tm: dict[str, float] = {}
+                t0 = time.perf_counter()
+                c0 = time.process_time()
+                n_det = 0
+                for g in frames:
+                    b, _, _ = scanner.detect(g, tm)
+                    n_det += len(b)
+                el = time.perf_counter() - t0
+                cpu = time.process_time() - c0
+                if best is None or cpu < best[1]:
+                    best = (el, cpu, tm, n_det)
+            el, cpu, tm, n_det = best
             nwin = getattr(scanner, "n_windows", None)
             r = {"fps": len(frames) / el, "ms": 1000 * el / len(frames), "cpu_ms": 1000 * cpu / len(frames),
                  "split": {k: 1000 * v / len(frames) for k, v in tm.items()}, "windows": nwin,
@@ -118,7 +129,8 @@ def main(argv=None) -> int:
     lines = [f"# Detection speed ({w}×{h}, up to {args.frames} frames per modality of {args.dataset}, one process, "
              f"one thread)", "",
              f"Command: `NUMBA_NUM_THREADS=1 python scripts/bench_detect.py --dataset {args.dataset} --workspace "
-             f"{args.workspace} --frames {args.frames}{models}`", "",
+             f"{args.workspace} --frames {args.frames} --repeat {args.repeat}{models}` (each figure: the fastest of "
+             f"{args.repeat} passes over the frames, by CPU time)", "",
              "Visible and thermal frames are benchmarked separately, each as the detect stage reads it "
              "(`gray_of(frame, spec)`: the 8-bit BGR frame for a colour-gradient ram-hog / ram-gradcode model, float32 "
              "gray otherwise, thermal frames always gray); the ratio is to unwrap-hog on the same frames. "
