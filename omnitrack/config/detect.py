@@ -23,7 +23,7 @@ class DetectConfig:
     scale_steps: int = 1  # extra window scales on each side of the model-given size (± one step by default)
     scale_step: float = 1.15  # ratio between neighbouring window scales
     radial_stride: float = 0.125  # scan step along the radius, as a fraction of the window's radial length
-    angular_stride: float = 0.25  # scan step along the angle, as a fraction of the window's angular width (0.125 with floor_prob 0.003 is worth trying with a model trained on your own rig: on 8 held-out demo-rig sequences AP50 0.673 → 0.750, MOTA 0.535 → 0.583, IDF1 0.659 → 0.704, scan +20 % time; it is not the default because the shipped model on the real exhibition frame went 0.194 → 0.116: a denser grid gives a model that does not know the scene more chances at the background)
+    angular_stride: float = 0.25  # scan step along the angle, as a fraction of the window's angular width (0.125 with floor_prob 0.003 is worth trying with a model trained on your own rig: on 8 held-out demo-rig sequences AP50 0.673 → 0.750, MOTA 0.535 → 0.583, IDF1 0.659 → 0.704; 0.125 alone 0.682 → 0.725. The scan kernel scores the window at every start column whatever the stride, so a finer stride costs only post-processing (+27 % candidates at 0.125). Not the default because the shipped model on the real exhibition frame went 0.194 → 0.116 with 0.125 alone: a denser grid gives a model that does not know the scene more chances at the background)
     frame_step: int = 1  # detect on every n-th frame
     angular_factors: tuple[float, ...] = (0.85,)  # angular-width factors of the scan windows, × the learnt width
     refine_iou: float = 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off

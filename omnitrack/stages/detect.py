@@ -24,7 +24,14 @@ def detect_sequence(source: str, camera_path: str, model_path: str, dcfg_d: dict
     """Detect people in every ``frame_step``-th frame of one video / frame folder; write the CSV and sidecar.
     ``scan``: scan settings not yet in the config (overrides of the detect config's scan fields; None = the config's).
     The descriptor and person-size geometry come from the model. A pure function of its arguments (runs in a
-    worker process)."""
+    worker process). BLAS runs on one thread meanwhile (the scan kernel's small matrix products)."""
+    from ..threads import single_thread_blas
+
+    with single_thread_blas():
+        return _detect_sequence(source, camera_path, model_path, dcfg_d, scan, out_csv, out_meta, overlay, progress)
+
+
+def _detect_sequence(source, camera_path, model_path, dcfg_d, scan, out_csv, out_meta, overlay, progress) -> dict:
     from .. import camera as camera_mod
     from ..config.detect import DetectConfig
     from ..detect.model import Detector, build

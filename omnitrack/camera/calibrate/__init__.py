@@ -73,14 +73,9 @@ class FitResult:
 
 def _limit_threads():
     """BLAS threads fight over the few cores for these small dense problems (10× slower on a loaded machine)."""
-    try:
-        from threadpoolctl import threadpool_limits
+    from ...threads import single_thread_blas
 
-        return threadpool_limits(1)
-    except ImportError:  # pragma: no cover
-        import contextlib
-
-        return contextlib.nullcontext()
+    return single_thread_blas()
 
 
 def _folds(n_views: int, heldout_folds: int | None) -> list[list[int]]:
