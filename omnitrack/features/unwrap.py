@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from .descriptors import DescriptorSpec
+from .descriptors import DescriptorSpec, presmooth
 from .lattice import PolarLattice
 from .sizes import SizeModel
 
@@ -117,7 +117,7 @@ class UnwrapHog:
         """The panorama (uint8) of one frame, with the wrap-around margin."""
         cv2 = self._cv2
         t0 = time.perf_counter()
-        g = np.asarray(gray)
+        g = presmooth(np.asarray(gray), self.spec.smooth)  # the same pre-smoothing as the RAM descriptors
         if g.dtype != np.uint8:
             g = np.clip(g, 0, 255).astype(np.uint8)
         pano = cv2.remap(g, self.map_x, self.map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)

@@ -27,6 +27,7 @@ def descriptor_spec(descriptor: str, fc):
     from ..features.descriptors import RAM_DESCRIPTORS, DescriptorSpec
 
     kw = {k: getattr(fc, k) for k in GEOMETRY_FIELDS}
+    kw["smooth"] = float(fc.smooth_px)  # every descriptor, the unwrap baseline too
     if descriptor in ("ram-hog", "ram-gradcode"):
         return DescriptorSpec.make(descriptor, **kw, **{v: getattr(fc, k) for k, v in RAM_HOG_FIELDS.items()})
     if descriptor in RAM_DESCRIPTORS:

@@ -1,0 +1,101 @@
+"""Pre-smoothing of the frame before the descriptors' gradients (feature spec ``smooth``, config
+``extract_features.smooth_px``): against a naive separable Gaussian, the spec round trip and old specs, the
+extractor's use of it, rotation invariance with it, and the config error path."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from omnitrack.errors import ConfigError
+from omnitrack.features.descriptors import DescriptorSpec, RamExtractor, presmooth
+from omnitrack.features.lattice import PolarLattice
+from tests.features.test_ram_kernels import donut_image, lattice
+
+
+def naive_gaussian(img, sigma, truncate=4.0):
+    """Separable Gaussian in float64, replicated borders, truncated where OpenCV truncates for ksize (0, 0):
+    ksize = round(2·truncate·σ + 1) rounded up to odd (truncate 4 for float images, 3 for uint8)."""
+    r = (int(round(2 * truncate * sigma + 1)) | 1) // 2
+    x = np.arange(-r, r + 1, dtype=float)
+    g = np.exp(-0.5 * (x / sigma) ** 2)
+    g /= g.sum()
+    a = np.asarray(img, float)
+    p = np.pad(a, r, mode="edge")
+    rows = sum(g[i] * p[:, i:i + a.shape[1]] for i in range(2 * r + 1))
+    return sum(g[i] * rows[i:i + a.shape[0], :] for i in range(2 * r + 1))
+
+
+@pytest.mark.parametrize("sigma", [0.8, 1.2, 2.0])
+def test_presmooth_equals_naive_separable_gaussian(sigma):
+    img = donut_image(size=40, seed=2).astype(np.float32)
+    got = presmooth(img, sigma)
+    assert got.dtype == np.float32 and got.shape == img.shape
+    np.testing.assert_allclose(got, naive_gaussian(img, sigma), atol=2e-3)
+    assert np.abs(got - img).max() > 1.0  # it did smooth
+
+
+def test_presmooth_keeps_uint8_and_colour_and_converts_other_dtypes():
+    img = donut_image(size=32, seed=4)
+    col = np.ascontiguousarray(np.stack([img, 255 - img, img // 2], axis=2))
+    out = presmooth(col, 1.2)
+    assert out.dtype == np.uint8 and out.shape == col.shape
+    # each channel smoothed on its own (to the uint8 rounding)
+    for c in range(3):
+        np.testing.assert_allclose(out[..., c], naive_gaussian(col[..., c], 1.2, truncate=3.0), atol=1.01)
+    i32 = presmooth(img.astype(np.int32), 1.2)
+    assert i32.dtype == np.float32
+    assert presmooth(img, 0.0) is img  # σ 0: the frame itself
+
+
+def test_spec_round_trip_and_old_specs_read_as_unsmoothed():
+    spec = DescriptorSpec.make("ram-hog", cells_radial=8, cells_angular=4, ring_px=1.5, angle_px=2.0,
+                               context_radial=0.1, context_angular=0.2, smooth=1.2)
+    assert DescriptorSpec.from_dict(spec.to_dict()) == spec
+    old = spec.to_dict()
+    del old["smooth"]  # a model trained before the field existed was trained on unsmoothed frames
+    assert DescriptorSpec.from_dict(old).smooth == 0.0
+
+
+@pytest.mark.parametrize("descriptor", ["ram-hog", "ram-haar"])
+def test_extractor_smooths_the_frame_before_every_descriptor(descriptor):
+    img = donut_image(seed=5).astype(np.float32)
+    lat = lattice()
+    kw = dict(cells_radial=4, cells_angular=4, ring_px=1, angle_px=1, context_radial=0.0, context_angular=0.0)
+    smooth = RamExtractor(DescriptorSpec.make(descriptor, smooth=1.5, **kw), cam=None, lattice=lat)
+    plain = RamExtractor(DescriptorSpec.make(descriptor, **kw), cam=None, lattice=lat)
+    wins = np.array([[2, 10, 44, 8, 0, 0], [3, 11, 10, 8, 0, 1], [0, 12, 30, 12, 0, 0]], np.int64)
+    d_s = smooth.describe_windows(smooth.integral(img), wins)
+    d_ref = plain.describe_windows(plain.integral(naive_gaussian(img, 1.5).astype(np.float32)), wins)
+    np.testing.assert_allclose(d_s, d_ref, atol=2e-4)
+    d_raw = plain.describe_windows(plain.integral(img), wins)
+    assert np.abs(d_s - d_raw).max() > 1e-2  # smoothing changes the descriptor
+
+
+def test_smoothed_descriptor_still_rotates_with_the_frame():
+    size = 64
+    c = ((size - 1) / 2, (size - 1) / 2)
+    img = donut_image(size=size, centre=c, seed=3).astype(np.float32)
+    lat = PolarLattice.build(c, (size, size), np.linspace(3.0, 31.0, 15), 64)
+    spec = DescriptorSpec.make("ram-hog", cells_radial=4, cells_angular=2, ring_px=1, angle_px=1,
+                               context_radial=0.0, context_angular=0.0, smooth=1.2)
+    ex = RamExtractor(spec, cam=None, lattice=lat)
+    rot = np.ascontiguousarray(np.rot90(img, k=-1))  # θ → θ + 90° (see test_ram_kernels)
+    wins = np.array([[2, 12, a0, 10, 0, 0] for a0 in (0, 7, 20, 60)], np.int64)
+    d0 = ex.describe_windows(ex.integral(img), wins)
+    wins90 = wins.copy()
+    wins90[:, 2] += 16
+    d1 = ex.describe_windows(ex.integral(rot), wins90)
+    # the Gaussian is isotropic: rows and columns swap, so only float rounding differs
+    np.testing.assert_allclose(d1, d0, atol=1e-4)
+    assert np.abs(d0).sum() > 0 and math.isfinite(float(d0.sum()))
+
+
+@pytest.mark.parametrize("bad", [-0.5, 12.0])
+def test_config_rejects_a_bad_smoothing_with_one_line(bad):
+    from omnitrack.config.features import FeaturesConfig
+
+    with pytest.raises(ConfigError, match="smooth_px.*give e.g. 1.2"):
+        FeaturesConfig(smooth_px=bad)
