@@ -68,6 +68,7 @@ extract_features:  # Positive and negative training windows and the descriptor c
   width_jitter: 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
   colour_gradients: true  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
   smooth_px: 1.2  # σ in pixels of the Gaussian every frame is smoothed with before its gradients (all descriptors, the unwrap-hog baseline too; stored in the feature spec, so detect and track smooth as the model was trained); held-out demo-rig AP50 (8 sequences, model B0's recipe): 0 → 0.682, 0.8 → 0.750, 1.2 → 0.810
+  min_gradient: 1.0  # ram-hog / ram-gradcode: pixels whose gradient magnitude (central differences, gray levels per 2 px) is below this do not vote — flat walls then stay empty after smoothing instead of keeping faint 8-bit ramps that block normalisation blows up
   min_person_visible: 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
   augment: false  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
   augment_copies: 1  # augmented copies of each training frame (when augment is on)

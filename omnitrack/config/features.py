@@ -35,6 +35,7 @@ class FeaturesConfig:
     width_jitter: float = 0.25  # positives' angular width also jittered by up to ×/÷ (1 + this) (pose variation)
     colour_gradients: bool = True  # ram-hog / ram-gradcode on colour frames: each pixel's gradient from its strongest colour channel (Dalal & Triggs); gray frames unaffected
     smooth_px: float = 1.2  # σ in pixels of the Gaussian every frame is smoothed with before its gradients (all descriptors, the unwrap-hog baseline too; stored in the feature spec, so detect and track smooth as the model was trained); held-out demo-rig AP50 (8 sequences, model B0's recipe): 0 → 0.682, 0.8 → 0.750, 1.2 → 0.810
+    min_gradient: float = 1.0  # ram-hog / ram-gradcode: pixels whose gradient magnitude (central differences, gray levels per 2 px) is below this do not vote — flat walls then stay empty after smoothing instead of keeping faint 8-bit ramps that block normalisation blows up
     min_person_visible: float = 0.25  # people with this share of their height inside the annulus are trained on and searched for, as their annulus-clipped boxes (0 = whole people only)
     augment: bool = False  # photometric training augmentation (omnitrack.features.augment): extra copies of each training frame under a random tone curve, white balance / saturation, lighting field, floor texture, blur, noise and JPEG; their positives and a share of negatives are trained on
     augment_copies: int = 1  # augmented copies of each training frame (when augment is on)
@@ -52,6 +53,9 @@ class FeaturesConfig:
         if self.cells_radial < 2 or self.cells_angular < 2:
             raise ConfigError(f"config keys 'extract_features.cells_radial/cells_angular': "
                               f"{self.cells_radial}x{self.cells_angular} must both be >= 2")
+        if not 0.0 <= self.min_gradient <= 50.0:
+            raise ConfigError(f"config key 'extract_features.min_gradient': {self.min_gradient} not in [0, 50] gray "
+                              f"levels; give e.g. 1.0 (0 = every non-zero gradient votes)")
         if not 0.0 <= self.smooth_px <= 10.0:
             raise ConfigError(f"config key 'extract_features.smooth_px': {self.smooth_px} not in [0, 10] pixels; "
                               f"give e.g. 1.2 (0 = no smoothing)")

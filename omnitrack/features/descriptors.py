@@ -57,6 +57,7 @@ class DescriptorSpec:
     sphere: bool = False
     colour: bool = False  # HOG-type: each pixel's gradient from its colour channel with the largest one
     smooth: float = 0.0  # σ (pixels) of the Gaussian the frame is smoothed with before any gradient; 0 = none
+    min_gradient: float = 0.0  # HOG-type: pixels whose gradient magnitude (central differences, gray levels) is below this do not vote
 
     @classmethod
     def make(cls, descriptor: str, **kw) -> "DescriptorSpec":
@@ -78,7 +79,7 @@ class DescriptorSpec:
 
     @classmethod
     def from_dict(cls, d) -> "DescriptorSpec":
-        optional = {"colour": False, "smooth": 0.0}  # fields newer than some stored specs, with the value those were made with
+        optional = {"colour": False, "smooth": 0.0, "min_gradient": 0.0}  # fields newer than some stored specs, with the value those were made with
         try:
             return cls(**{k: d[k] if k in d or k not in optional else optional[k] for k in cls.__dataclass_fields__})
         except KeyError as exc:
@@ -200,15 +201,15 @@ class RamExtractor:
         elif colour:  # the strongest channel's gradient per pixel (Dalal & Triggs), binning and integral: one pass
             if img.dtype == np.uint8:
                 K.integral_colour_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
-                                                    self._gjr, self._gjt)
+                                                    self._gjr, self._gjt, float(self.spec.min_gradient))
             else:  # other dtypes (not what gray_of hands out): the gradient images first, same pass after
                 gx, gy = colour_gradients(img)
                 K.integral_gradient_orientations_into(S, gx, gy, self._gpix, self._gstart, self._gcos, self._gsin,
-                                                      self._gjr, self._gjt)
+                                                      self._gjr, self._gjt, float(self.spec.min_gradient))
             t1 = time.perf_counter()
         else:  # gradients, binning and the integral in one pass (no fine histogram): one figure
             K.integral_image_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
-                                               self._gjr, self._gjt)
+                                               self._gjr, self._gjt, float(self.spec.min_gradient))
             t1 = time.perf_counter()
         if timings is not None:
             t2 = time.perf_counter()

@@ -758,7 +758,7 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
+def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """Gradients, binning and the polar integral histogram in one pass, with no fine histogram in memory:
     ``S (nr + 1, na + 1, k)`` of :func:`integral` ∘ :func:`bin_image_orientations_into` (to float rounding: the
     per-pixel arithmetic is the same, its vectorised evaluation may round differently).
@@ -785,12 +785,12 @@ def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
             p = pix[n]
             gxr[n - n0] = np.float32(flat[p + 1]) - np.float32(flat[p - 1])
             gyr[n - n0] = np.float32(flat[p + w]) - np.float32(flat[p - w])
-        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
+def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """:func:`integral_image_orientations_into` for an 8-bit (h, w, 3) colour frame: each lattice pixel's gradient
     from its channel with the largest central-difference gradient (Dalal & Triggs's colour HOG, the rule of
     ``colour_gradients``), computed in the same pass, then the same frame rotation, orientation, vote and running
@@ -814,13 +814,13 @@ def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft):
             gxv, gyv = _colour_gradient(flat, 3 * pix[n], w3)
             gxr[n - n0] = gxv
             gyr[n - n0] = gyv
-        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft):
+def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """:func:`integral_image_orientations_into` from precomputed gradient images ``gx, gy`` (float32, e.g.
     ``colour_gradients``): the reference the fused colour kernel is checked against bit for bit."""
     nr = S.shape[0] - 1
@@ -840,7 +840,7 @@ def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, 
             p = pix[n]
             gxr[n - n0] = np.float32(fx[p])
             gyr[n - n0] = np.float32(fy[p])
-        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss)
+        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
@@ -890,12 +890,14 @@ def _unsigned_angle_sel(gt, gr):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def _ring_orientations(gx, gy, cosp, sinp, fr, ft, n0, n1, inv, mags, poss):
+def _ring_orientations(gx, gy, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin):
     """Magnitude and orientation-vote position of the lattice pixels ``n0 .. n1 - 1`` (one ring) from their image
     gradients ``gx/gy[n - n0]`` (float32): the pixel's frame rotation and Jacobian factors, the magnitude (−1, no
     vote, for a zero gradient) into ``mags[n - n0]`` and ``unsigned orientation · inv − ½`` into ``poss``.
-    One compiled loop without branches, shared by every one-pass kernel (so they agree bit for bit), which the
-    compiler vectorises."""
+    Magnitudes below ``gmin`` do not vote either (the descriptors' gradient floor: on a smoothed frame, flat
+    walls keep faint but coherent ramps from the 8-bit steps, which block normalisation would blow up to full
+    strength). One compiled loop without branches, shared by every one-pass kernel (so they agree bit for bit),
+    which the compiler vectorises."""
     for n in range(n0, n1):
         j = n - n0
         gxv = gx[j]
@@ -906,7 +908,7 @@ def _ring_orientations(gx, gy, cosp, sinp, fr, ft, n0, n1, inv, mags, poss):
         gt = (gyv * c - gxv * s) * ft[n]
         zero = (gxv == 0.0) & (gyv == 0.0)
         m = math.sqrt(gr * gr + gt * gt)
-        mags[j] = -1.0 if zero else m
+        mags[j] = -1.0 if zero or m < gmin else m
         poss[j] = _unsigned_angle_sel(gt, gr) * inv - 0.5
 
 

@@ -99,3 +99,44 @@ def test_config_rejects_a_bad_smoothing_with_one_line(bad):
 
     with pytest.raises(ConfigError, match="smooth_px.*give e.g. 1.2"):
         FeaturesConfig(smooth_px=bad)
+
+
+@pytest.mark.parametrize("kernel", ["gray", "colour"])
+def test_gradient_floor_drops_exactly_the_weak_pixels_votes(kernel):
+    """``min_gradient``: the one-pass kernels with floor g equal the two-pass reference on the gradients with every
+    pixel of magnitude < g zeroed (a zero gradient votes nothing); the floor sits midway between two pixels'
+    magnitudes, so float rounding cannot move a pixel across it."""
+    from omnitrack.kernels import ram as K
+
+    img = donut_image(seed=6)
+    lat = lattice()
+    h, w = img.shape
+    y, x = np.divmod(lat.pix, w)
+    inner = (x > 0) & (x < w - 1) & (y > 0) & (y < h - 1)
+    start = np.searchsorted(lat.pbin[inner], np.arange(lat.nbins + 1))
+    ones = np.ones(len(lat.pix), np.float32)
+    gx, gy = K.gradients(img)
+    mag = np.hypot(gx.astype(float), gy.astype(float)).ravel()[lat.pix[inner]]
+    u = np.unique(np.round(mag, 6))
+    gaps = np.diff(u)
+    i = int(np.argmax(gaps * (np.abs(u[:-1] - np.median(mag)) < 0.3 * np.median(mag))))  # a clear gap mid-range
+    g = 0.5 * (u[i] + u[i + 1])
+    weak = np.hypot(gx.astype(float), gy.astype(float)) < g
+    assert 0.2 < weak.ravel()[lat.pix[inner]].mean() < 0.8
+    gx0, gy0 = gx.copy(), gy.copy()
+    gx0[weak], gy0[weak] = 0.0, 0.0
+    want = K.integral(K.bin_orientations(gx0, gy0, lat.pix, lat.pbin, lat.cosp, lat.sinp, ones, ones, lat.nbins, 9),
+                      lat.nr, lat.na)
+    got = np.full_like(want, np.nan)
+    if kernel == "gray":
+        K.integral_image_orientations_into(got, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
+                                           ones[inner], ones[inner], g)
+    else:  # equal channels: the colour kernel is the gray one
+        col = np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
+        K.integral_colour_orientations_into(got, col, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
+                                            ones[inner], ones[inner], g)
+    np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
+    full = np.full_like(want, np.nan)
+    K.integral_image_orientations_into(full, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
+                                       ones[inner], ones[inner])
+    assert got[-1, -1].sum() < full[-1, -1].sum()  # the floor removed votes
