@@ -57,7 +57,7 @@ class DescriptorSpec:
     sphere: bool = False
     colour: bool = False  # HOG-type: each pixel's gradient from its colour channel with the largest one
     smooth: float = 0.0  # σ (pixels) of the Gaussian the frame is smoothed with before any gradient; 0 = none
-    min_gradient: float = 0.0  # HOG-type: pixels whose gradient magnitude (central differences, gray levels) is below this do not vote
+    min_gradient: float = 0.0  # HOG-type: pixels whose gradient magnitude (central differences in gray levels, times the sphere weights when sphere) is below this do not vote
 
     @classmethod
     def make(cls, descriptor: str, **kw) -> "DescriptorSpec":
