@@ -790,33 +790,51 @@ def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gm
     return S
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
+def colour_gradient_image_into(img, gx, gy):
+    """Dalal–Triggs colour gradient of an 8-bit (h, w, 3) frame into float32 ``gx, gy (h, w)``: at each interior
+    pixel the central differences of the channel with the largest squared magnitude (the lowest channel index on
+    ties; integer arithmetic, so the choice is exact and equals ``colour_gradients``); the border pixels are left
+    as they are. Row by row over contiguous memory, so it vectorises — with the gather of
+    :func:`integral_gradient_orientations_into` after it, 1.2–1.6 ms per 640² frame cheaper than picking the
+    channel pixel by pixel inside the ring loop (measured 8.3 → 6.7–7.1 ms)."""
+    h = img.shape[0]
+    w = img.shape[1]
+    for y in range(1, h - 1):
+        a = img[y]
+        up = img[y - 1]
+        dn = img[y + 1]
+        gxr = gx[y]
+        gyr = gy[y]
+        for x in range(1, w - 1):
+            bx = np.int32(a[x + 1, 0]) - np.int32(a[x - 1, 0])
+            by = np.int32(dn[x, 0]) - np.int32(up[x, 0])
+            bm = bx * bx + by * by
+            for ch in range(1, 3):
+                cx = np.int32(a[x + 1, ch]) - np.int32(a[x - 1, ch])
+                cy = np.int32(dn[x, ch]) - np.int32(up[x, ch])
+                m = cx * cx + cy * cy
+                better = m > bm
+                bx = cx if better else bx
+                by = cy if better else by
+                bm = m if better else bm
+            gxr[x] = np.float32(bx)
+            gyr[x] = np.float32(by)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """:func:`integral_image_orientations_into` for an 8-bit (h, w, 3) colour frame: each lattice pixel's gradient
     from its channel with the largest central-difference gradient (Dalal & Triggs's colour HOG, the rule of
-    ``colour_gradients``), computed in the same pass, then the same frame rotation, orientation, vote and running
-    sums. Equal channels give :func:`integral_image_orientations_into` of one channel bit for bit; any frame gives
+    ``colour_gradients``; :func:`colour_gradient_image_into`), then the same frame rotation, orientation, vote and
+    running sums (:func:`integral_gradient_orientations_into`). Equal channels give
+    :func:`integral_image_orientations_into` of one channel bit for bit; any frame gives
     :func:`integral_gradient_orientations_into` of ``colour_gradients(img)`` bit for bit. ``pix`` are flat pixel
-    indices ``y·w + x`` off the image border, as for the gray kernel."""
-    nr = S.shape[0] - 1
-    na = S.shape[1] - 1
-    k = S.shape[2]
-    w3 = 3 * img.shape[1]
-    flat = img.ravel()
-    inv = 1.0 / (_PI / k)
-    mags, poss, acc, row = _ring_buffers(bstart, nr, na, k)
-    gxr = np.empty(mags.shape[0], np.float32)
-    gyr = np.empty(mags.shape[0], np.float32)
-    S[0, :, :] = 0.0
-    for i in range(nr):
-        n0 = bstart[i * na]
-        n1 = bstart[(i + 1) * na]
-        for n in range(n0, n1):
-            gxv, gyv = _colour_gradient(flat, 3 * pix[n], w3)
-            gxr[n - n0] = gxv
-            gyr[n - n0] = gyv
-        _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin)
-        _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
-    return S
+    indices ``y·w + x`` off the image border, as for the gray kernel. Allocates the two gradient images; the
+    extractor calls the two kernels with buffers of its own."""
+    gx = np.zeros((img.shape[0], img.shape[1]), np.float32)
+    gy = np.zeros((img.shape[0], img.shape[1]), np.float32)
+    colour_gradient_image_into(img, gx, gy)
+    return integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft, gmin)
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
@@ -843,27 +861,6 @@ def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, 
         _ring_orientations(gxr, gyr, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin)
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
-
-
-@nb.njit(cache=True, nogil=True, inline="always")
-def _colour_gradient(flat, p3, w3):
-    """Dalal–Triggs colour gradient ``(gx, gy)`` float32 of interior pixel ``p3 = 3·p`` of a flattened (h, w, 3)
-    image (row length ``w3 = 3·w``): each channel's central difference, the channel with the largest squared
-    magnitude kept (ties: the lowest channel index, as ``omnitrack.features.descriptors.colour_gradients``;
-    integer differences, so the comparison is exact)."""
-    bx = np.int32(flat[p3 + 3]) - np.int32(flat[p3 - 3])
-    by = np.int32(flat[p3 + w3]) - np.int32(flat[p3 - w3])
-    bm = bx * bx + by * by
-    for ch in range(1, 3):
-        q = p3 + ch
-        gx = np.int32(flat[q + 3]) - np.int32(flat[q - 3])
-        gy = np.int32(flat[q + w3]) - np.int32(flat[q - w3])
-        m = gx * gx + gy * gy
-        better = m > bm
-        bx = gx if better else bx
-        by = gy if better else by
-        bm = m if better else bm
-    return np.float32(bx), np.float32(by)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")

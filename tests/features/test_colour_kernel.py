@@ -192,3 +192,20 @@ def test_gray_of_takes_colour_only_when_channels_differ_anywhere():
     one[33, 21, 2] ^= 1  # row 33 is not a multiple of 7: outside the sample
     assert gray_of(one, spec) is one
     assert gray_of(one, DescriptorSpec.make("ram-hog", **kw)).ndim == 2
+
+
+def test_colour_gradient_image_equals_colour_gradients_inside_and_leaves_the_border():
+    """The extractor's colour gradient images (one vectorised pass over the frame) are ``colour_gradients``
+    exactly at every interior pixel, ties to the first channel included; border pixels keep what the buffer held."""
+    img = colour_donut(size=40, centre=(19.5, 19.5), seed=8)
+    img[5, 5] = img[5, 6] = img[5, 4] = img[4, 5] = img[6, 5] = (10, 10, 10)  # flat: zero gradient in every channel
+    gx = np.full(img.shape[:2], 7.0, np.float32)
+    gy = np.full(img.shape[:2], -7.0, np.float32)
+    K.colour_gradient_image_into(img, gx, gy)
+    rx, ry = colour_gradients(img)
+    np.testing.assert_array_equal(gx[1:-1, 1:-1], rx[1:-1, 1:-1])
+    np.testing.assert_array_equal(gy[1:-1, 1:-1], ry[1:-1, 1:-1])
+    assert gx[5, 5] == 0.0 and gy[5, 5] == 0.0
+    for border in (gx[0], gx[-1], gx[:, 0], gx[:, -1]):
+        assert np.all(border == 7.0)
+    assert np.abs(rx[1:-1, 1:-1]).sum() > 0
