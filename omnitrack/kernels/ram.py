@@ -794,9 +794,9 @@ def colour_gradient_image_into(img, gx, gy):
     """Dalal–Triggs colour gradient of an 8-bit (h, w, 3) frame into float32 ``gx, gy (h, w)``: at each interior
     pixel the central differences of the channel with the largest squared magnitude (the lowest channel index on
     ties; integer arithmetic, so the choice is exact and equals ``colour_gradients``); the border pixels are left
-    as they are. Row by row over contiguous memory, so it vectorises — with the gather of
-    :func:`integral_gradient_orientations_into` after it, 1.2–1.6 ms per 640² frame cheaper than picking the
-    channel pixel by pixel inside the ring loop (measured 8.3 → 6.7–7.1 ms)."""
+    as they are. Row by row over contiguous memory, so it vectorises; with the gather of
+    :func:`integral_gradient_orientations_into` after it, it replaced picking the channel pixel by pixel inside
+    the ring loop (one A/B on a 640² frame: 8.3 → 6.7–7.1 ms; the VM's run-to-run noise is ±15 %)."""
     h = img.shape[0]
     w = img.shape[1]
     for y in range(1, h - 1):
