@@ -1,17 +1,15 @@
 """Pre-smoothing of the frame before the descriptors' gradients (feature spec ``smooth``, config
-``extract_features.smooth_px``): against a naive separable Gaussian, the spec round trip and old specs, the
-extractor's use of it, rotation invariance with it, and the config error path."""
+``extract_features.smooth_px``) and the gradient floor (``min_gradient``): against a naive separable Gaussian and
+the two-pass reference, the spec round trip and old specs, the extractor's use of them, and the config error
+paths (rotation invariance with smoothing: tests/features/test_ram_kernels.py)."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
 
 from omnitrack.errors import ConfigError
 from omnitrack.features.descriptors import DescriptorSpec, RamExtractor, presmooth
-from omnitrack.features.lattice import PolarLattice
 from tests.features.test_ram_kernels import donut_image, lattice
 
 
@@ -72,25 +70,6 @@ def test_extractor_smooths_the_frame_before_every_descriptor(descriptor):
     np.testing.assert_allclose(d_s, d_ref, atol=2e-4)
     d_raw = plain.describe_windows(plain.integral(img), wins)
     assert np.abs(d_s - d_raw).max() > 1e-2  # smoothing changes the descriptor
-
-
-def test_smoothed_descriptor_still_rotates_with_the_frame():
-    size = 64
-    c = ((size - 1) / 2, (size - 1) / 2)
-    img = donut_image(size=size, centre=c, seed=3).astype(np.float32)
-    lat = PolarLattice.build(c, (size, size), np.linspace(3.0, 31.0, 15), 64)
-    spec = DescriptorSpec.make("ram-hog", cells_radial=4, cells_angular=2, ring_px=1, angle_px=1,
-                               context_radial=0.0, context_angular=0.0, smooth=1.2)
-    ex = RamExtractor(spec, cam=None, lattice=lat)
-    rot = np.ascontiguousarray(np.rot90(img, k=-1))  # θ → θ + 90° (see test_ram_kernels)
-    wins = np.array([[2, 12, a0, 10, 0, 0] for a0 in (0, 7, 20, 60)], np.int64)
-    d0 = ex.describe_windows(ex.integral(img), wins)
-    wins90 = wins.copy()
-    wins90[:, 2] += 16
-    d1 = ex.describe_windows(ex.integral(rot), wins90)
-    # the Gaussian is isotropic: rows and columns swap, so only float rounding differs
-    np.testing.assert_allclose(d1, d0, atol=1e-4)
-    assert np.abs(d0).sum() > 0 and math.isfinite(float(d0.sum()))
 
 
 @pytest.mark.parametrize("bad", [-0.5, 12.0])

@@ -247,13 +247,16 @@ def test_quadrant_angle_bins_are_exactly_rotation_equivariant():
 
 
 @pytest.mark.parametrize("descriptor", ["ram-hog", "ram-gradcode", "ram-haar"])
-def test_rotating_the_frame_by_90_degrees_shifts_the_descriptor_by_90_degrees(descriptor):
+@pytest.mark.parametrize("smooth,dtype,atol", [(0.0, np.uint8, 1e-6), (1.2, np.float32, 1e-4)])
+def test_rotating_the_frame_by_90_degrees_shifts_the_descriptor_by_90_degrees(descriptor, smooth, dtype, atol):
+    """Exact without pre-smoothing; with it, the isotropic Gaussian swaps its row and column passes on the rotated
+    frame, so only float rounding differs."""
     size = 64
     c = ((size - 1) / 2, (size - 1) / 2)
-    img = donut_image(size=size, centre=c, seed=3)
+    img = donut_image(size=size, centre=c, seed=3).astype(dtype)
     lat = PolarLattice.build(c, (size, size), np.linspace(3.0, 31.0, 15), 64)
     spec = DescriptorSpec.make(descriptor, cells_radial=4, cells_angular=2, ring_px=1, angle_px=1,
-                               context_radial=0.0, context_angular=0.0)
+                               context_radial=0.0, context_angular=0.0, smooth=smooth)
     ex = RamExtractor(spec, cam=None, lattice=lat)
     # np.rot90(k=-1) turns the array clockwise on screen: in omnitrack's θ = atan2(y − cy, x − cx) this moves
     # every pixel from θ to θ + 90°
@@ -266,7 +269,7 @@ def test_rotating_the_frame_by_90_degrees_shifts_the_descriptor_by_90_degrees(de
     wins90 = wins.copy()
     wins90[:, 2] += 16
     d1 = ex.describe_windows(ex.integral(rot), wins90)
-    np.testing.assert_allclose(d1, d0, atol=1e-6)
+    np.testing.assert_allclose(d1, d0, atol=atol)
     assert np.abs(d0).sum() > 0 and th  # non-trivial
 
 
