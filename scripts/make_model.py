@@ -11,9 +11,9 @@ Steps, all through the CLI so the recipe is exactly what a user would run:
 2. ``omnitrack extract-features`` (ram-hog) and ``omnitrack train-svm`` (C by CV, hard-negative mining over whole
    person-free regions of the training frames, Platt on held-out scores) — train split only;
 3. held-out check: ``omnitrack detect`` on the test split with the new model (scan threshold 0.02). The Platt
-   sigmoid is refitted on the whole-frame detections of the even-numbered test sequences (train-svm's fit sees
-   the sample prior of the feature set, not the window prior of a full scan, and over-states the posterior);
-   the odd-numbered ones are scored with omnitrack.evaluate (polar IoU ≥ 0.5): AP50, and precision / recall /
+   sigmoid is refitted on the whole-frame detections of every other test sequence of each modality (train-svm's
+   fit sees the sample prior of the feature set, not the window prior of a full scan, and over-states the
+   posterior); the others are scored with omnitrack.evaluate (polar IoU ≥ 0.5): AP50, and precision / recall /
    detections per frame at the detect threshold and a sweep of thresholds;
 4. flood check (unless ``--no-demo-check``): the demo preset's test split (a different rig set-up and seed), the
    detections per frame at the threshold vs the true count;
@@ -59,15 +59,23 @@ def sh(*args, env=None):
 
 
 def _test_sequences(data: Path, split: str = "test", part: str = "all") -> list[dict]:
-    """The split's sequences; ``part`` = "calibration" (even positions), "scoring" (odd) or "all"."""
+    """The split's sequences; ``part`` = "calibration" (the even positions within each modality), "scoring" (the
+    odd ones) or "all". Alternating within each modality puts visible and thermal sequences in both halves (the
+    ``mixed`` preset alternates modalities by index, so plain even / odd positions fitted the posterior on
+    visible sequences only and scored thermal ones only)."""
     from omnitrack.workspace import read_yaml
 
     seqs = [s for s in read_yaml(data / "dataset.yaml", "omnitrack-dataset")["sequences"] if s.get("split") == split]
-    if part == "calibration":
-        return seqs[0::2]
-    if part == "scoring":
-        return seqs[1::2]
-    return seqs
+    if part == "all":
+        return seqs
+    seen: dict[str, int] = {}
+    out = []
+    for s in seqs:
+        i = seen.get(str(s.get("modality")), 0)
+        seen[str(s.get("modality"))] = i + 1
+        if (i % 2 == 0) == (part == "calibration"):
+            out.append(s)
+    return out
 
 
 def _load_pair(data: Path, ws: Path, s: dict, platt=None):
@@ -109,7 +117,8 @@ def recalibrate(data: Path, ws: Path, model: Path, min_visibility: float = 0.5) 
     spec = json.loads((model / "spec.json").read_text())
     spec["platt_train_svm"] = spec.get("platt")
     spec["platt"] = {"A": A, "B": B}
-    spec["platt_calibration"] = {"source": "whole-frame post-NMS detections, held-out test split (even sequences)",
+    spec["platt_calibration"] = {"source": "whole-frame post-NMS detections, held-out test split (every other "
+                                           "sequence of each modality)",
                                  "n_detections": int(len(f)), "n_true": int(y.sum()),
                                  "sequences": [s["name"] for s in _test_sequences(data, part="calibration")]}
     from omnitrack.workspace import write_json
