@@ -248,7 +248,7 @@ class NeighbourhoodMap:
             boxes.append(np.stack([rin, rout, dth], axis=1))
         b = np.mean(np.stack(boxes), axis=0)  # NaN anywhere → NaN
         r0 = 0.5 * (b[:, 0] + b[:, 1])
-        lo, hi = _longest_monotone_run(r0)
+        lo, hi = _widest_monotone_run(r0)
         if hi - lo < 2:
             raise ArtefactError(f"no standing person ({self.person_height} m) is imaged by this camera at height "
                                 f"{self.height_m} m ({self.mount} mount); check mount and height_m")
@@ -302,9 +302,13 @@ class NeighbourhoodMap:
         return float(grid[idx[0]]), float(grid[idx[-1]])
 
 
-def _longest_monotone_run(r0: np.ndarray) -> tuple[int, int]:
-    """[lo, hi) of the longest run of finite samples whose values are strictly monotone (either way)."""
-    best = (0, 0)
+def _widest_monotone_run(r0: np.ndarray) -> tuple[int, int]:
+    """[lo, hi) of the run of finite, strictly monotone (either way) samples that spans the widest range of radii
+    (ties: the longer run). A low upward-looking rig has two: near people, clipped at the rim, whose box centre moves
+    outward with distance over a wide band, and far people, whole and small, whose centre falls back toward the
+    horizon's radius in a narrow one. The distances are sampled geometrically, so counting samples picked the far
+    branch (a 15-pixel band of 25-pixel people on a 0.94 m floor rig whose people are 170–290 px long)."""
+    best, best_key = (0, 0), (-1.0, 0)
     n = len(r0)
     i = 0
     while i < n:
@@ -319,7 +323,8 @@ def _longest_monotone_run(r0: np.ndarray) -> tuple[int, int]:
                 break
             sign = s
             j += 1
-        if j - i > best[1] - best[0]:
-            best = (i, j)
+        key = (float(abs(r0[j - 1] - r0[i])), j - i)
+        if key > best_key:
+            best, best_key = (i, j), key
         i = max(j - 1, i + 1)  # a turning point starts the next run
     return best

@@ -221,3 +221,26 @@ def test_floor_mount_gets_a_non_degenerate_scan_range_with_partly_visible_people
     assert np.all(np.diff(t["r0"]) > 0)
     with pytest.raises(ArtefactError, match="min_visible"):
         NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=1.5)
+
+
+def test_low_floor_rig_scans_the_near_branch_of_clipped_people():
+    """A 0.94 m upward-looking hyperbolic rig: near people are clipped at the rim and their box centre moves outward
+    with distance over a wide band; far, whole people crowd back toward the horizon's radius. The table follows
+    the branch spanning the widest radii (the near one), so its boxes are the clipped near people's — checked
+    against the brute-force visible box at 1.5, 2 and 3 m — and not the 15-pixel band of distant small people a
+    count of geometric distance samples chose."""
+    from omnitrack.camera.neighbourhood import person_visible_box
+
+    cam = get_preset("hyperbolic", 1024, "floor", 0.94)
+    nm = NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=0.25)
+    lo, hi = nm.radius_range(full=False)
+    assert hi - lo > 100.0
+    D = np.array([1.5, 2.0, 3.0])
+    _, dth, rin, rout, vis = person_visible_box(cam, D, person_height=H_PERSON, person_width=W_PERSON)
+    assert np.all(vis >= 0.25) and np.all(rout == pytest.approx(cam.annulus[1]))  # clipped at the rim
+    r0 = 0.5 * (rin + rout)
+    got_in, got_out, got_dth = nm.box_at_radius(r0)
+    # the table averages 8 azimuths and interpolates: a few pixels
+    np.testing.assert_allclose(got_out - got_in, rout - rin, rtol=0.03)
+    np.testing.assert_allclose(got_dth, dth, rtol=0.05)
+    np.testing.assert_allclose(nm.distance_at_radius(r0), D, rtol=0.05)
