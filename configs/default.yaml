@@ -83,6 +83,7 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
   cv_folds: 3  # folds of the C cross-validation (stratified)
   hard_negative_rounds: 2  # rounds of mining false positives on person-free regions of training frames
   hard_negatives_per_round: 4000  # cap on mined windows added per round
+  view_blend: false  # RAM descriptors: two templates, a person seen from above and one seen from the side, blended by each box's aspect (omnitrack.detect.svm); twice the weights. For a model of one rig: the demo recipe's held-out AP50 (8 sequences) 0.795 → 0.819; off by default because a model of many rigs generalises worse with it (make model's recipe: its held-out rigs 0.675 → 0.684, but the demo rig 0.805 → 0.733 and the real exhibition frame 0.146 → 0.079)
   platt_holdout: 0.2  # fraction of samples held out to fit the first (window-sample) Platt sigmoid
   calibration_frames: 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
   seed: 0  # seed of every random draw of this stage
@@ -102,7 +103,7 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   refine_iou: 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off
   width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
   shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
-  cascade: true  # early rejection on a few block rows when the model carries a cascade
+  cascade: true  # the model's stage-1 rejection rule, when it carries one (a second decision rule, not only a speed-up: off, the demo recipe's held-out AP50 falls 0.795 → 0.686)
   floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last (0.003 alone: held-out demo-rig AP50 0.673 → 0.715 but MOTA 0.535 → 0.517, IDF1 0.659 → 0.629; why the extra candidates cost tracking is not yet understood)
   contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)
   radial_dup_frac: 0.3  # a box on the same azimuth as a stronger one (angular gap < half the narrower width) whose mid-radius is within this fraction of a person's model-given radial length is a duplicate of it (one person found twice along the radius; 0.4+ starts removing real people one behind the other); 0 = off

@@ -43,17 +43,21 @@ class Detector:
         if doc.get("spec_digest") != want or model.meta.get("spec_digest") != want:
             raise ArtefactError(f"{path}: the model's feature spec does not match its SVM (spec digest "
                                 f"{model.meta.get('spec_digest')} vs {want}); retrain with omnitrack train-svm")
-        if int(doc.get("dim", -1)) != len(model.w):
+        if model.blended and (fs.get("descriptor") not in ("ram-hog", "ram-haar", "ram-gradcode")
+                              or len(model.w) % 2):
+            raise ArtefactError(f"{path}: a view-blended SVM needs a RAM descriptor and an even weight count, got "
+                                f"{fs.get('descriptor')} with {len(model.w)} weights; retrain with omnitrack train-svm")
+        if int(doc.get("dim", -1)) != model.dim:
             raise ArtefactError(f"{path}: SVM has {len(model.w)} weights but the feature spec gives "
                                 f"{doc.get('dim')} dimensions; retrain with omnitrack train-svm")
         if fs.get("descriptor") in ("ram-hog", "ram-haar", "ram-gradcode"):
             from ..features.descriptors import DescriptorSpec
 
             dim = DescriptorSpec.from_dict(fs).dim
-            if dim != len(model.w):
+            if dim != model.dim:
                 raise ArtefactError(f"{path}: feature spec {fs.get('descriptor')} "
                                     f"{fs.get('cells_radial')}x{fs.get('cells_angular')} cells gives {dim} "
-                                    f"dimensions but the SVM has {len(model.w)}; retrain with omnitrack train-svm")
+                                    f"dimensions but the SVM scores {model.dim}; retrain with omnitrack train-svm")
         return cls(path, model, doc, digest_obj([digest_file(svm), digest_file(spec)]))
 
     def posterior(self, extractor, S, boxes):
@@ -154,5 +158,6 @@ def posterior(det: Detector, extractor, S, boxes):
     histogram ``S`` (``extractor.integral(gray)``); the tracker's appearance likelihood."""
     import numpy as np
 
-    X = extractor.describe(S, np.asarray(boxes, float).reshape(-1, 4))
-    return det.model.prob(det.model.decision(X))
+    boxes = np.asarray(boxes, float).reshape(-1, 4)
+    X = extractor.describe(S, boxes)
+    return det.model.prob(det.model.decision(X, boxes))

@@ -33,13 +33,15 @@ def cascade_rows(w, spec, share: float = 0.25) -> np.ndarray:
 
 
 def calibrate_cascade(w, b, spec, X_pos, quantile: float = 0.005, share: float = 0.25,
-                      min_score: float | None = 0.0, X_neg=None) -> dict:
+                      min_score: float | None = 0.0, X_neg=None, templates: int = 1) -> dict:
     """Cascade of a linear model: ``ceil(share · nbr)`` stage-1 block rows and the rejection threshold ``t1``, the
     ``quantile`` of held-out positives' stage-1 partial scores (so about that share of the people the full model
     finds is lost at stage 1); positives the full model scores below ``min_score`` (None: keep all) are left out.
     The rows: with negatives ``X_neg``, chosen greedily to reject the most negatives at that threshold; without,
     the rows of largest weight norm (:func:`cascade_rows`). Returns ``{"block_rows", "t1", ...}`` for the
-    model's metadata."""
+    model's metadata. ``templates`` 2: a view-blended model (``w`` = two templates, ``X`` blended features,
+    :func:`omnitrack.detect.svm.blend_features`); a block row's partial score sums both templates' shares, which
+    is the partial score the scan forms with each row's blended template."""
     nbr = (spec.cells_radial - spec.block) // spec.block_stride + 1
     n_rows = max(1, int(math.ceil(share * nbr)))
     w32 = np.asarray(w, np.float32)
@@ -49,10 +51,10 @@ def calibrate_cascade(w, b, spec, X_pos, quantile: float = 0.005, share: float =
     if len(X_pos) == 0:
         return {"block_rows": cascade_rows(w, spec, share).tolist(), "t1": -math.inf, "quantile": quantile,
                 "share": share, "min_score": min_score, "n_pos": 0, "neg_rejected": 0.0}
-    per = len(w) // nbr
+    per = len(w) // (nbr * templates)
 
-    def row_scores(X):  # (n, nbr) partial score of each block row
-        return (X.reshape(len(X), nbr, per) * w32.reshape(nbr, per)).sum(axis=2)
+    def row_scores(X):  # (n, nbr) partial score of each block row (both templates' shares for a blended model)
+        return (X.reshape(len(X), templates, nbr, per) * w32.reshape(templates, nbr, per)).sum(axis=(1, 3))
 
     Pp = row_scores(X_pos)
     if X_neg is not None and len(X_neg):
@@ -236,10 +238,22 @@ class RamDetector:
         self.radial_search = tuple(float(v) for v in radial_search)
         self.height_search = tuple(float(v) for v in height_search)
         self.radial_margin = float(radial_margin)
+        self.blended = bool(getattr(model, "blended", False))
+        if self.blended:  # a view-blended model: its template at each window's viewing coordinate
+            from .svm import blend_coordinate
+
+            self._w1, self._w2 = model.templates()
+            self._v = blend_coordinate(self.boxes).astype(np.float32)
         if extractor.fast_scan:
             nbr = (sp.cells_radial - sp.block) // sp.block_stride + 1
             nba = (sp.cells_angular - sp.block) // sp.block_stride + 1
-            self._W = np.ascontiguousarray(self._w.reshape(nbr, nba, -1))
+            if self.blended:  # a row's windows share one box size, so one template per row
+                first = np.minimum(np.searchsorted(self.row_of, np.arange(len(self.rows))), len(self.row_of) - 1)
+                self._W = np.ascontiguousarray(model.weights_at(self._v[first]).reshape(len(self.rows), nbr, nba, -1))
+                self._row_w = np.arange(len(self.rows), dtype=np.int64)
+            else:
+                self._W = np.ascontiguousarray(self._w.reshape(1, nbr, nba, -1))
+                self._row_w = np.zeros(len(self.rows), np.int64)
             cas = (model.meta or {}).get("cascade") if cascade else None
             self._stage1 = np.asarray(cas["block_rows"] if cas else [], np.int64)
             self._t1 = np.float32(cas["t1"] if cas else -np.inf)
@@ -263,8 +277,8 @@ class RamDetector:
         if self.ex.fast_scan:
             # every row in one kernel call (the row-by-row :func:`omnitrack.kernels.ram.scan_row`, fused)
             K.scan_rows_into(S, self._rows_c, self._offsets, self._starts, sp.cells_radial, sp.cells_angular,
-                             sp.block, sp.block_stride, sp.clip, 1e-3, bool(self.ex.flip_r), True, self._W, self._b,
-                             self._stage1, self._t1, out)
+                             sp.block, sp.block_stride, sp.clip, 1e-3, bool(self.ex.flip_r), True, self._W,
+                             self._row_w, self._b, self._stage1, self._t1, out)
             if timings is not None:  # cell look-ups, block normalisation and dot products are one fused loop
                 timings["lookups+svm"] = timings.get("lookups+svm", 0.0) + time.perf_counter() - t0
         else:
@@ -273,7 +287,10 @@ class RamDetector:
                 t0 = time.perf_counter()
                 X = self.ex.describe_windows(S, self.windows[s:s + self.chunk])
                 t1 = time.perf_counter()
-                out[s:s + self.chunk] = X @ self._w + self._b
+                if self.blended:
+                    out[s:s + self.chunk] = self.model.decision(X, self.boxes[s:s + self.chunk])
+                else:
+                    out[s:s + self.chunk] = X @ self._w + self._b
                 t_svm += time.perf_counter() - t1
                 t_look += t1 - t0
             if timings is not None:
@@ -288,8 +305,15 @@ class RamDetector:
         if self.ex.fast_scan:
             sp = self.ex.spec
             win = np.ascontiguousarray(self.ex.windows_of_people(cand), np.int64)
-            return K.hog_scores(S, win, sp.cells_radial, sp.cells_angular, sp.block, sp.block_stride, sp.clip, 1e-3,
-                                self._w, float(self._b))
+            args = (S, win, sp.cells_radial, sp.cells_angular, sp.block, sp.block_stride, sp.clip, 1e-3)
+            if self.blended:  # each box with the template at its own viewing coordinate
+                from .svm import blend_coordinate
+
+                Wm = np.ascontiguousarray(self.model.weights_at(blend_coordinate(cand)), np.float32)
+                return K.hog_scores_rows(*args, Wm, np.arange(len(cand), dtype=np.int64), float(self._b))
+            return K.hog_scores(*args, self._w, float(self._b))
+        if self.blended:
+            return self.model.decision(self.ex.describe(S, cand), cand).astype(float)
         return (self.ex.describe(S, cand) @ self._w + self._b).astype(float)
 
     def local_search(self, S, boxes, scores):

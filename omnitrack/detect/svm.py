@@ -2,6 +2,13 @@
 
 The model is plain arrays: ``w (D,) float32``, ``b``, Platt ``A, B`` with ``P(person | x) = 1 / (1 + exp(A·f + B))``,
 ``f = w·x + b``. Saved as ``svm.npz`` (format ``omnitrack-svm``) without pickle.
+
+A **view-blended** model (metadata ``blend``) holds two templates, ``w = [w_top, w_side]`` (2·D): the score of a
+person box is ``f = (1 − v)·w_top·x + v·w_side·x + b``, with ``v`` the box's viewing coordinate
+(:func:`blend_coordinate`, from its own aspect). One linear template cannot be both a person seen from straight
+above (a box about as long as wide: head and shoulders) and one seen from the side (3–4× longer than wide, the whole
+body), and an omnidirectional frame holds both; the blend lets the template turn from one into the other along the
+radius while every training sample still trains both (by its weight), unlike separate models per band.
 """
 
 from __future__ import annotations
@@ -20,6 +27,35 @@ from ..workspace import load_npz, save_npz
 log = logging.getLogger("omnitrack.detect.svm")
 
 
+# The viewing coordinate of a person box: its aspect, tangential width over radial length in pixels, on a log scale
+# between these two (v = 0 at or above BLEND_ASPECT_TOP, 1 at or below BLEND_ASPECT_SIDE). A 1.7 × 0.5 m adult seen
+# from the side has aspect 0.29; seen from straight above about 1 (shoulders as wide as head-to-toe is long).
+BLEND_ASPECT_TOP = 1.0
+BLEND_ASPECT_SIDE = 0.3
+BLEND_META = {"coordinate": "log box aspect (arc width / radial length)", "aspect_top": BLEND_ASPECT_TOP,
+              "aspect_side": BLEND_ASPECT_SIDE}
+
+
+def blend_coordinate(boxes) -> np.ndarray:
+    """Viewing coordinate ``v (N,)`` in [0, 1] of person polar boxes ``(θ, Δθ, r_in, r_out)``: 0 for a box as wide
+    (arc length at mid-radius) as it is long (a person seen from above or below), 1 for one 3.3× longer than wide
+    (seen from the side), linear in the log aspect between. A function of the box alone, so training samples, scan
+    windows, local searches and the tracker's particles all get it the same way, on any camera."""
+    b = np.asarray(boxes, float).reshape(-1, 4)
+    length = np.maximum(b[:, 3] - b[:, 2], 1e-9)
+    width = np.maximum(b[:, 1] * 0.5 * (b[:, 2] + b[:, 3]), 1e-9)
+    v = np.log(BLEND_ASPECT_TOP * length / width) / math.log(BLEND_ASPECT_TOP / BLEND_ASPECT_SIDE)
+    return np.clip(np.nan_to_num(v, nan=1.0), 0.0, 1.0)
+
+
+def blend_features(X, v) -> np.ndarray:
+    """The view-blended training features ``[(1 − v)·x, v·x]`` (N, 2D) float32: a linear model on them is the
+    blended model's ``f`` (:class:`LinearModel`)."""
+    X = np.asarray(X, np.float32)
+    v = np.asarray(v, np.float32).reshape(-1, 1)
+    return np.hstack([X * (np.float32(1.0) - v), X * v])
+
+
 @dataclass
 class LinearModel:
     w: np.ndarray
@@ -28,8 +64,42 @@ class LinearModel:
     B: float
     meta: dict = field(default_factory=dict)
 
-    def decision(self, X) -> np.ndarray:
-        return np.asarray(X, np.float32) @ self.w.astype(np.float32) + np.float32(self.b)
+    @property
+    def blended(self) -> bool:
+        """Whether this is a view-blended model (two templates, ``w = [w_top, w_side]``)."""
+        return bool((self.meta or {}).get("blend"))
+
+    @property
+    def dim(self) -> int:
+        """Descriptor dimension the model scores."""
+        return len(self.w) // 2 if self.blended else len(self.w)
+
+    def templates(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(w_top, w_side)`` float32 of a blended model (both ``w`` for a plain one)."""
+        w = np.asarray(self.w, np.float32)
+        if not self.blended:
+            return w, w
+        return w[:self.dim], w[self.dim:]
+
+    def weights_at(self, v) -> np.ndarray:
+        """Template(s) at viewing coordinate(s) ``v``: ``(D,)`` for a scalar, ``(N, D)`` for ``N`` values."""
+        w1, w2 = self.templates()
+        v = np.asarray(v, np.float32)
+        if v.ndim == 0:
+            return (np.float32(1.0) - v) * w1 + v * w2
+        return (np.float32(1.0) - v)[:, None] * w1[None] + v[:, None] * w2[None]
+
+    def decision(self, X, boxes=None) -> np.ndarray:
+        """Decision values of descriptors ``X (N, D)``; a blended model needs the person ``boxes (N, 4)`` the
+        descriptors are of (their viewing coordinate)."""
+        X = np.asarray(X, np.float32)
+        if not self.blended:
+            return X @ self.w.astype(np.float32) + np.float32(self.b)
+        if boxes is None:
+            raise ValueError("a view-blended model scores descriptors together with their boxes")
+        w1, w2 = self.templates()
+        v = blend_coordinate(boxes).astype(np.float32)
+        return (np.float32(1.0) - v) * (X @ w1) + v * (X @ w2) + np.float32(self.b)
 
     def prob(self, f) -> np.ndarray:
         return platt_prob(f, self.A, self.B)
@@ -170,15 +240,22 @@ def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1) -> tuple[float,
 
 def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negatives_per_round: int,
           platt_holdout: float, seed: int, mine: Callable[[np.ndarray, float, int], np.ndarray] | None = None,
-          jobs: int = 1) -> tuple[LinearModel, dict]:
+          jobs: int = 1, v=None) -> tuple[LinearModel, dict]:
     """Train a linear SVM. ``mine(w, b, cap)`` returns descriptors of the highest-scoring windows that overlap no
     person in the training frames (hard negatives); it is called ``hard_negative_rounds`` times. The Platt sigmoid
     is fitted on a stratified held-out ``platt_holdout`` share of the samples, which the SVM never sees. C is
     chosen by cross-validation on the initial set (for the mining rounds) and again on the final training set
-    (for the final SVM); intermediate rounds reuse the current C. Returns ``(model, report)``."""
+    (for the final SVM); intermediate rounds reuse the current C. Returns ``(model, report)``.
+
+    ``v (N,)``: the samples' viewing coordinates (:func:`blend_coordinate`) — train a view-blended model on
+    :func:`blend_features`, its two templates penalised each on its own (fitting a shared template plus a
+    penalised deviation instead held the templates too close: the demo recipe's held-out AP50 0.819 → 0.795 / 0.805
+    at deviation scales 1 / 2); ``mine`` gets the model's weights and must return blended features of the mined
+    windows; the returned model has ``meta["blend"]`` set."""
     from sklearn.metrics import average_precision_score
 
-    X = np.asarray(X, np.float32)
+    blend = v is not None
+    X = blend_features(X, v) if blend else np.asarray(X, np.float32)
     y = np.where(np.asarray(y) > 0, 1, -1).astype(np.int8)
     npos, nneg = int((y > 0).sum()), int((y < 0).sum())
     if npos < cv_folds or nneg < cv_folds:
@@ -226,7 +303,7 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
               "holdout_ap": float(average_precision_score(yho > 0, f_ho)),
               "holdout": {"n_pos": int((yho > 0).sum()), "n_neg": int((yho < 0).sum())},
               "platt": {"A": A, "B": B}, "holdout_mask": hold}
-    return LinearModel(w, b, A, B), report
+    return LinearModel(w, b, A, B, {"blend": dict(BLEND_META)} if blend else {}), report
 
 
 # ----------------------------------------------------------------------------------------------------------------

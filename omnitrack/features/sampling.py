@@ -291,9 +291,11 @@ def spec_dim(spec: DescriptorSpec, ex) -> int:
     return int(ex.hog.getDescriptorSize())
 
 
-def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
+def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap: int,
+                  blend: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Hard negatives of one training sequence: the ``cap`` highest-scoring scan windows with a decision value
-    above −1 (inside the margin) whose windows overlap no annotated person. Returns ``(scores, X)``."""
+    above −1 (inside the margin) whose windows overlap no annotated person. Returns ``(scores, X)``. ``blend``:
+    ``w`` is a view-blended model's (:mod:`omnitrack.detect.svm`) and ``X`` are blended features."""
     spec = DescriptorSpec.from_dict(spec_d)
     ann = Annotations.load(seq["annotations"])
     cam, sizes = load_camera_and_sizes(seq, ann, p)
@@ -303,9 +305,10 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
     w = np.asarray(w, np.float32)
     if spec.descriptor in RAM_DESCRIPTORS:
         from ..detect.scan import RamDetector
-        from ..detect.svm import LinearModel
+        from ..detect.svm import BLEND_META, LinearModel, blend_coordinate, blend_features
 
-        det = RamDetector(ex, LinearModel(w, b, -1.0, 0.0), scale_steps=p["scale_steps"],
+        model = LinearModel(w, b, -1.0, 0.0, {"blend": dict(BLEND_META)} if blend else {})
+        det = RamDetector(ex, model, scale_steps=p["scale_steps"],
                           scale_step=p["scale_step"], radial_stride=p["radial_stride"],
                           angular_stride=p["angular_stride"], threshold=0.5, nms_iou=0.5,
                           aspects=tuple(p.get("angular_factors", (1.0,))))
@@ -334,7 +337,8 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
             cand = cand[np.argsort(-f[cand])[:per_frame]]
             if len(cand):
                 fs.append(f[cand])
-                Xs.append(ex.describe_windows(S, wins[cand]))
+                Xw = ex.describe_windows(S, wins[cand])
+                Xs.append(blend_features(Xw, blend_coordinate(det.boxes[cand])) if blend else Xw)
         else:
             S = ex.integral(gray)
             rects, f = det.raw(S, -1.0)
@@ -348,7 +352,7 @@ def mine_sequence(seq: dict, spec_d: dict, p: dict, w: np.ndarray, b: float, cap
                 fs.append(f[idx].astype(np.float32))
                 Xs.append(ex.describe_rects(S, rects[idx]))
     if not Xs:
-        return np.zeros(0, np.float32), np.zeros((0, len(w)), np.float32)
+        return np.zeros(0, np.float32), np.zeros((0, len(w)), np.float32)  # len(w): blended or not
     f = np.concatenate(fs)
     X = np.concatenate(Xs)
     top = np.argsort(-f)[:cap]

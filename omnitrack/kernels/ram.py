@@ -1056,10 +1056,12 @@ def _accumulate_block_row(Wb, T, D, q, hys, ncols, nba, bstride, R):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, b, stage1,
-                   t1, out):
+def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, row_w, b,
+                   stage1, t1, out):
     """Every row of a scan in one call: the scores of :func:`scan_row` for row ``r`` (``rows[r] = (i0, i1,
     ncols, ·)``, windows ``offsets[r]:offsets[r + 1]`` of ``starts`` / ``out``), up to float32 rounding.
+    ``W (M, nbr, nba, blen)``: weight sets; row ``r`` is scored with ``W[row_w[r]]`` (one set for a plain model,
+    a view-blended model's template at each row's viewing coordinate).
 
     Laid out for the vector unit: a row's cells are formed once, bin plane by bin plane with the columns
     contiguous (:func:`_row_cells`); each block row's normalised blocks at every block column likewise
@@ -1076,9 +1078,9 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     na = S.shape[1] - 1
     nr = S.shape[0] - 1
     refl = orient and flip_r
-    nbr = W.shape[0]
-    nba = W.shape[1]
-    blen = W.shape[2]
+    nbr = W.shape[1]
+    nba = W.shape[2]
+    blen = W.shape[3]
     span = (nba - 1) * bstride + 1
     maxc = 1
     for r in range(rows.shape[0]):
@@ -1121,6 +1123,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
         nw = offsets[r + 1] - o0
         if nw == 0:
             continue
+        Wr = W[row_w[r]]
         for m in range(ncols + 1):
             edges[m] = (2 * m * na + ncols) // (2 * ncols)
         for u in range(ncr + 1):
@@ -1144,7 +1147,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
                     break
             br = order_br[pi]
             _block_row_values(CT, CN, br * bstride, ncols, block, k, hys, cl, eps2, sc, q, T)
-            _accumulate_block_row(W[br], T, D, q, hys, ncols, nba, bstride, R)
+            _accumulate_block_row(Wr[br], T, D, q, hys, ncols, nba, bstride, R)
         if cascade and n1 == nbr:
             for m in range(ncols):
                 P1[m] = R[m]
@@ -1163,6 +1166,14 @@ def hog_scores(S, windows, ncr, nca, block, stride, clip, eps, w, b):
     dot product with the block's slice of ``w`` and their second norm in one pass, the block's term that dot
     product over the second norm (L2-Hys, ``clip`` < 1) or the L2-scaled dot product (``clip`` ≥ 1). The same
     values as the descriptor route up to float rounding (float64 throughout here)."""
+    return hog_scores_rows(S, windows, ncr, nca, block, stride, clip, eps, w.reshape(1, w.shape[0]),
+                           np.zeros(windows.shape[0], np.int64), b)
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def hog_scores_rows(S, windows, ncr, nca, block, stride, clip, eps, Wm, widx, b):
+    """:func:`hog_scores` with a weight vector per window: window ``m`` is scored with ``Wm[widx[m]]`` (a
+    view-blended model's template at each window's viewing coordinate)."""
     k = S.shape[2]
     nbr = (ncr - block) // stride + 1
     nba = (nca - block) // stride + 1
@@ -1172,6 +1183,7 @@ def hog_scores(S, windows, ncr, nca, block, stride, clip, eps, w, b):
     cn = np.zeros((ncr, nca), np.float64)
     e2 = eps * eps
     for m in range(windows.shape[0]):
+        w = Wm[widx[m]]
         _cells(S, windows[m], ncr, nca, True, cells)
         for u in range(ncr):
             for v in range(nca):

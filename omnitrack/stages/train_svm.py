@@ -121,9 +121,10 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     return rec
 
 
-def miner(spec_doc: dict, jobs: int = 1):
+def miner(spec_doc: dict, jobs: int = 1, blend: bool = False):
     """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions); ``jobs``
-    sequences at a time in worker processes."""
+    sequences at a time in worker processes. ``blend``: ``w`` is a view-blended model's and the mined windows come
+    back as blended features."""
     from ..features.sampling import mine_sequence
 
     seqs = spec_doc["sequences"]
@@ -141,9 +142,9 @@ def miner(spec_doc: dict, jobs: int = 1):
             with ProcessPoolExecutor(max_workers=min(jobs, len(seqs))) as ex:
                 res = list(ex.map(mine_sequence, seqs, [spec_doc["descriptor"]] * len(seqs),
                                   [spec_doc["params"]] * len(seqs), [w] * len(seqs), [b] * len(seqs),
-                                  [per] * len(seqs)))
+                                  [per] * len(seqs), [blend] * len(seqs)))
         else:
-            res = [mine_sequence(s, spec_doc["descriptor"], spec_doc["params"], w, b, per) for s in seqs]
+            res = [mine_sequence(s, spec_doc["descriptor"], spec_doc["params"], w, b, per, blend) for s in seqs]
         for f, X in res:  # in sequence order whatever the workers' finishing order
             fs.append(f)
             Xs.append(X)
@@ -181,26 +182,46 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
     X, y = arr["X"], arr["y"]
     if X.ndim != 2 or len(X) != len(y):
         raise InputDataError(f"{fpath}: X {X.shape} and y {y.shape} do not match; re-run extract-features")
-    mine = miner(spec_doc, jobs) if sc.hard_negative_rounds > 0 else None
+    fs = spec_doc["descriptor"]
+    blend = bool(sc.view_blend) and fs.get("descriptor") in ("ram-hog", "ram-haar", "ram-gradcode")
+    v = None
+    if blend:
+        from ..detect.svm import blend_coordinate
+
+        if "box" not in arr or len(arr["box"]) != len(y):
+            raise InputDataError(f"{fpath}: no sample boxes for the view-blended model; re-run extract-features "
+                                 f"or set train_svm.view_blend: false")
+        v = blend_coordinate(arr["box"])
+    mine = miner(spec_doc, jobs, blend) if sc.hard_negative_rounds > 0 else None
     model, report = train(X, y, c_grid=sc.c_grid, cv_folds=sc.cv_folds,
                           hard_negative_rounds=sc.hard_negative_rounds,
                           hard_negatives_per_round=sc.hard_negatives_per_round, platt_holdout=sc.platt_holdout,
-                          seed=sc.seed, mine=mine, jobs=jobs)
+                          seed=sc.seed, mine=mine, jobs=jobs, v=v)
     from .. import __version__
 
     model.meta = {"name": name, "descriptor": spec_doc["descriptor"]["descriptor"],
-                  "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1])}
+                  "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1]),
+                  **({"blend": model.meta["blend"]} if blend else {})}
     cascade = None
-    fs = spec_doc["descriptor"]
     if fs.get("descriptor") in ("ram-hog", "ram-gradcode"):
         from ..detect.scan import calibrate_cascade
         from ..features.descriptors import DescriptorSpec
 
-        # early rejection at detect time, its threshold from the held-out positives the SVM never saw
+        # a second rejection rule at detect time: a window whose stage-1 block rows score below what held-out
+        # positives (the SVM never saw them) reach is dropped. It saves no scan time any more, but it is part of
+        # the detector — without it B0's held-out demo-rig AP50 falls 0.795 → 0.686, since windows half on a
+        # person then win NMS over the well-placed ones
         ho = report["holdout_mask"]
         yy = np.asarray(y)
-        cascade = calibrate_cascade(model.w, model.b, DescriptorSpec.from_dict(fs), X[ho & (yy > 0)],
-                                    X_neg=X[yy < 0])
+        pos, neg = ho & (yy > 0), yy < 0
+        if blend:
+            from ..detect.svm import blend_features
+
+            cascade = calibrate_cascade(model.w, model.b, DescriptorSpec.from_dict(fs),
+                                        blend_features(X[pos], v[pos]), X_neg=blend_features(X[neg], v[neg]),
+                                        templates=2)
+        else:
+            cascade = calibrate_cascade(model.w, model.b, DescriptorSpec.from_dict(fs), X[pos], X_neg=X[neg])
         model.meta["cascade"] = cascade
     doc = {**header("omnitrack-model-spec"), "name": name, "method": spec_doc["descriptor"]["descriptor"],
            "feature_spec": spec_doc["descriptor"], "spec_digest": spec_doc["spec_digest"], "dim": int(X.shape[1]),

@@ -140,8 +140,16 @@ class SvmAppearance:
             wins = self.ex.windows_of_people(b[ok])
             uniq, inv = _unique_rows(wins)  # particles of one cloud often fall on the same lattice window
             X = self.ex.describe_windows(S, uniq)
-            f = X @ self._w + self._b
-            p[ok] = np.asarray(self.model.prob(f.astype(float)), dtype=float)[inv]
+            if getattr(self.model, "blended", False):  # each particle's own viewing coordinate
+                from ..detect.svm import blend_coordinate
+
+                w1, w2 = self.model.templates()
+                v = blend_coordinate(b[ok])
+                f = (1.0 - v) * (X @ w1)[inv] + v * (X @ w2)[inv] + float(self._b)
+                p[ok] = np.asarray(self.model.prob(f.astype(float)), dtype=float)
+            else:
+                f = X @ self._w + self._b
+                p[ok] = np.asarray(self.model.prob(f.astype(float)), dtype=float)[inv]
         self.seconds_windows += time.perf_counter() - t0
         self.n_windows += len(b)
         self.n_described += len(uniq)

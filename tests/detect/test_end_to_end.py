@@ -154,3 +154,33 @@ def test_unwrap_hog_baseline_trains_and_detects_through_the_cli(trained):
     det = read_detections(ws / "detections" / f"{test.name}.csv")
     assert meta["method"] == "unwrap-hog" and meta["frames"] == 20
     assert len(det) == 0 or (np.all(det["prob"] >= 0.05) and np.all(det["r_out"] > det["r_in"]))
+
+
+def test_view_blended_model_trains_and_detects_through_the_cli(trained, tmp_path):
+    """``train_svm.view_blend``: the stage trains two templates (twice the weights, a cascade over both), and
+    detect scans with it; on the frames it was trained on it finds the people as the plain model does."""
+    from omnitrack.detect.model import Detector
+    from omnitrack.detect.quality import ap50
+    from omnitrack.features.dataset import read_dataset
+    from omnitrack.io.annotations import Annotations
+    from omnitrack.io.tables import read_detections
+
+    root, ws, data = trained
+    wb = tmp_path / "wsb"
+    wb.mkdir()
+    shutil.copytree(ws / "features", wb / "features")
+    (wb / "config.yaml").write_text(CFG.replace("train_svm:\n", "train_svm:\n  view_blend: true\n"))
+    omni(wb, "train-svm")
+    det = Detector.load(wb / "models" / "ram-hog")
+    plain = Detector.load(ws / "models" / "ram-hog")
+    assert det.model.blended and not plain.model.blended
+    assert len(det.model.w) == 2 * len(plain.model.w) == 2 * det.spec_doc["dim"]
+    cas = det.model.meta["cascade"]
+    assert cas["n_pos"] > 0 and 0.5 < cas["neg_rejected"] <= 1.0
+    w_top, w_side = det.model.templates()
+    assert np.linalg.norm(w_top - w_side) > 0.05 * np.linalg.norm(w_top)
+    seqs = read_dataset(data, split="train")
+    omni(wb, "detect", *[s.source for s in seqs], "--model", "ram-hog")
+    pairs = [(Annotations.load(s.annotations), read_detections(wb / "detections" / f"{s.name}.csv"),
+              [f.frame for f in Annotations.load(s.annotations).frames]) for s in seqs]
+    assert ap50(pairs) >= 0.25

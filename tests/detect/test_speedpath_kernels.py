@@ -51,8 +51,8 @@ def test_scan_rows_into_equals_row_by_row_scan_and_descriptors(flip_r, block_str
     else:
         stage1, t1, part = np.zeros(0, np.int64), np.float32(-np.inf), None
     out = np.full(len(starts), np.nan, np.float32)
-    K.scan_rows_into(S, rows, offsets, starts, ncr, nca, block, block_stride, clip, 1e-3, bool(flip_r), True, W, b,
-                     stage1, t1, out)
+    K.scan_rows_into(S, rows, offsets, starts, ncr, nca, block, block_stride, clip, 1e-3, bool(flip_r), True,
+                     np.ascontiguousarray(W[None]), np.zeros(len(rows), np.int64), b, stage1, t1, out)
     ref = np.full(len(starts), np.nan, np.float32)
     for r, (i0, i1, ncols, _) in enumerate(rows):
         o0, o1 = offsets[r], offsets[r + 1]
@@ -69,6 +69,31 @@ def test_scan_rows_into_equals_row_by_row_scan_and_descriptors(flip_r, block_str
         np.testing.assert_array_equal(passed[margin], part[margin] >= t1)
     else:
         assert passed.all()
+
+
+@pytest.mark.parametrize("block_stride", [1, 2])
+def test_scan_rows_into_scores_each_row_with_its_own_weight_set(block_stride):
+    """Per-row weight sets (a view-blended model's template at each row's viewing coordinate): each row's scores
+    are its windows' descriptors dotted with that row's set, and a set used by no row changes nothing."""
+    S, rows, offsets, starts, win, ncr, nca, block, clip, W, b, nbr, nba, blen = _rows_setup(block_stride, 0)
+    rng = np.random.default_rng(4)
+    Ws = np.ascontiguousarray(np.stack([W, rng.normal(size=W.shape).astype(np.float32),
+                                        rng.normal(size=W.shape).astype(np.float32)]))
+    row_w = np.array([2, 0, 1, 2], np.int64)
+    out = np.full(len(starts), np.nan, np.float32)
+    K.scan_rows_into(S, rows, offsets, starts, ncr, nca, block, block_stride, clip, 1e-3, False, True, Ws, row_w,
+                     b, np.zeros(0, np.int64), np.float32(-np.inf), out)
+    X = K.hog_windows(S, win, ncr, nca, block, block_stride, clip, 1e-3).astype(np.float64)
+    for r in range(len(rows)):
+        o0, o1 = offsets[r], offsets[r + 1]
+        want = X[o0:o1] @ Ws[row_w[r]].reshape(-1).astype(np.float64) + b
+        np.testing.assert_allclose(out[o0:o1], want, atol=2e-4)
+    # the rows scored with set 0 match the single-set call
+    one = np.full(len(starts), np.nan, np.float32)
+    K.scan_rows_into(S, rows, offsets, starts, ncr, nca, block, block_stride, clip, 1e-3, False, True,
+                     np.ascontiguousarray(W[None]), np.zeros(len(rows), np.int64), b, np.zeros(0, np.int64),
+                     np.float32(-np.inf), one)
+    np.testing.assert_array_equal(out[offsets[1]:offsets[2]], one[offsets[1]:offsets[2]])
 
 
 def _random_windows(rng, lat, n, ncr, nca):
