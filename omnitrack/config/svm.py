@@ -14,8 +14,9 @@ class SvmConfig:
     """Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior."""
 
     name: str = ""  # models/<name>/; empty = the features name
-    c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)  # candidate C values, chosen by cross-validation
+    c_grid: tuple[float, ...] = (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # candidate C values, chosen by cross-validation
     cv_folds: int = 3  # folds of the C cross-validation (stratified)
+    cv_groups: str = "sequence"  # sequence: each fold keeps whole training sequences out, so C is chosen for footage the fit has not seen (window folds put one person's neighbouring frames on both sides) | none: window folds
     hard_negative_rounds: int = 2  # rounds of mining false positives on person-free regions of training frames
     hard_negatives_per_round: int = 4000  # cap on mined windows added per round
     view_blend: bool = False  # RAM descriptors: two templates, a person seen from above and one seen from the side, blended by each box's aspect (omnitrack.detect.svm); twice the weights. For a model of one rig: the demo recipe's held-out AP50 (8 sequences) 0.795 → 0.819; off by default because a model of many rigs generalises worse with it (make model's recipe: its held-out rigs 0.675 → 0.684, but the demo rig 0.805 → 0.733 and the real exhibition frame 0.146 → 0.079), and make demo's tracking loses identity (AP50 0.742 → 0.751, MOTA 0.601 → 0.617, IDF1 0.688 → 0.579)
@@ -28,6 +29,8 @@ class SvmConfig:
             raise ConfigError(f"config key 'train_svm.c_grid': {list(self.c_grid)} must be positive numbers")
         if self.cv_folds < 2:
             raise ConfigError(f"config key 'train_svm.cv_folds': {self.cv_folds} must be >= 2")
+        if self.cv_groups not in ("sequence", "none"):
+            raise ConfigError(f"config key 'train_svm.cv_groups': {self.cv_groups!r} must be sequence or none")
         if self.calibration_frames < 0:
             raise ConfigError(f"config key 'train_svm.calibration_frames': {self.calibration_frames} must be >= 0")
         if not 0.0 < self.platt_holdout < 0.9:

@@ -209,14 +209,19 @@ def _cv_fold(job):
     return average_precision_score(y[te] > 0, X[te] @ w + b)
 
 
-def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1) -> tuple[float, dict[str, float]]:
+def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1, groups=None) -> tuple[float, dict[str, float]]:
     """C with the best mean average precision over stratified folds; returns ``(C, {C: mean AP})``. ``jobs`` > 1
-    fits the (C, fold) pairs in that many forked processes (the same fits, so the same result)."""
+    fits the (C, fold) pairs in that many forked processes (the same fits, so the same result). ``groups`` (N,):
+    folds that keep each group whole (``StratifiedGroupKFold``; e.g. the training sequence of each sample, so C
+    is chosen for footage the fit has not seen — windows of one person in neighbouring frames otherwise sit in
+    both the fit and the test fold); fewer groups than folds fall back to plain stratified folds."""
     global _CV_DATA
-    from sklearn.model_selection import StratifiedKFold
+    from sklearn.model_selection import StratifiedGroupKFold, StratifiedKFold
 
-    skf = StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed)
-    splits = list(skf.split(X, y))
+    if groups is not None and len(np.unique(groups)) >= folds:
+        splits = list(StratifiedGroupKFold(n_splits=folds, shuffle=True, random_state=seed).split(X, y, groups))
+    else:
+        splits = list(StratifiedKFold(n_splits=folds, shuffle=True, random_state=seed).split(X, y))
     work = [(float(C), tr, te, seed) for C in c_grid for tr, te in splits]
     _CV_DATA = (X, y)
     try:
@@ -240,7 +245,7 @@ def choose_c(X, y, c_grid, folds: int, seed: int, jobs: int = 1) -> tuple[float,
 
 def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negatives_per_round: int,
           platt_holdout: float, seed: int, mine: Callable[[np.ndarray, float, int], np.ndarray] | None = None,
-          jobs: int = 1, v=None) -> tuple[LinearModel, dict]:
+          jobs: int = 1, v=None, groups=None) -> tuple[LinearModel, dict]:
     """Train a linear SVM. ``mine(w, b, cap)`` returns descriptors of the highest-scoring windows that overlap no
     person in the training frames (hard negatives); it is called ``hard_negative_rounds`` times. The Platt sigmoid
     is fitted on a stratified held-out ``platt_holdout`` share of the samples, which the SVM never sees. C is
@@ -251,7 +256,10 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
     :func:`blend_features`, its two templates penalised each on its own (fitting a shared template plus a
     penalised deviation instead held the templates too close: the demo recipe's held-out AP50 0.819 → 0.795 / 0.805
     at deviation scales 1 / 2); ``mine`` gets the model's weights and must return blended features of the mined
-    windows; the returned model has ``meta["blend"]`` set."""
+    windows; the returned model has ``meta["blend"]`` set.
+
+    ``groups (N,)`` (e.g. each sample's training sequence): C is cross-validated over folds that keep each group
+    whole (:func:`choose_c`); ``mine`` must then return ``(X, groups)`` of the mined windows."""
     from sklearn.metrics import average_precision_score
 
     blend = v is not None
@@ -269,15 +277,20 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
         hold[rng.choice(idx, size=k, replace=False)] = True
     Xtr, ytr = X[~hold], y[~hold]
     Xho, yho = X[hold], y[hold]
+    gtr = None if groups is None else np.asarray(groups)[~hold]
     rounds = []
-    C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs)
+    C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs, gtr)
     w, b = _fit_svc(Xtr, ytr, C, seed)
     rounds.append({"round": 0, "C": C, "cv_ap": cv, "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})
     log.info("round 0: C=%g, CV AP %s", C, cv)
     for rnd in range(1, hard_negative_rounds + 1):
         if mine is None:
             break
-        Xh = np.asarray(mine(w, b, hard_negatives_per_round), np.float32).reshape(-1, X.shape[1])
+        got = mine(w, b, hard_negatives_per_round)
+        gh = None
+        if gtr is not None:
+            got, gh = got
+        Xh = np.asarray(got, np.float32).reshape(-1, X.shape[1])
         n_hard = len(Xh)
         if n_hard:
             # a share of the mined windows goes to the Platt hold-out so the posterior sees hard negatives too
@@ -286,9 +299,11 @@ def train(X, y, *, c_grid, cv_folds: int, hard_negative_rounds: int, hard_negati
             yho = np.concatenate([yho, -np.ones(int(to_hold.sum()), np.int8)])
             Xtr = np.concatenate([Xtr, Xh[~to_hold]])
             ytr = np.concatenate([ytr, -np.ones(int((~to_hold).sum()), np.int8)])
+            if gtr is not None:
+                gtr = np.concatenate([gtr, np.asarray(gh).reshape(-1)[~to_hold]])
         final = rnd == hard_negative_rounds
         if final:  # C by cross-validation on the final training set
-            C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs)
+            C, cv = choose_c(Xtr, ytr, c_grid, cv_folds, seed, jobs, gtr)
         w, b = _fit_svc(Xtr, ytr, C, seed)
         rounds.append({"round": rnd, "C": C, "cv_ap": cv if final else None, "hard_negatives": n_hard,
                        "n_pos": int((ytr > 0).sum()), "n_neg": int((ytr < 0).sum())})

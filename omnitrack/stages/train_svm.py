@@ -121,10 +121,10 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     return rec
 
 
-def miner(spec_doc: dict, jobs: int = 1, blend: bool = False):
+def miner(spec_doc: dict, jobs: int = 1, blend: bool = False, groups: bool = False):
     """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions); ``jobs``
     sequences at a time in worker processes. ``blend``: ``w`` is a view-blended model's and the mined windows come
-    back as blended features."""
+    back as blended features. ``groups``: ``mine`` returns ``(X, sequence index of each window)``."""
     from ..features.sampling import mine_sequence
 
     seqs = spec_doc["sequences"]
@@ -145,14 +145,16 @@ def miner(spec_doc: dict, jobs: int = 1, blend: bool = False):
                                   [per] * len(seqs), [blend] * len(seqs)))
         else:
             res = [mine_sequence(s, spec_doc["descriptor"], spec_doc["params"], w, b, per, blend) for s in seqs]
-        for f, X in res:  # in sequence order whatever the workers' finishing order
+        gs = []
+        for i, (f, X) in enumerate(res):  # in sequence order whatever the workers' finishing order
             fs.append(f)
             Xs.append(X)
+            gs.append(np.full(len(f), i, np.int64))
         f = np.concatenate(fs)
         X = np.concatenate(Xs)
         top = np.argsort(-f)[:cap]
         log.info("mined %d hard negatives (of %d candidates)", len(top), len(f))
-        return X[top]
+        return (X[top], np.concatenate(gs)[top]) if groups else X[top]
 
     return mine
 
@@ -192,11 +194,17 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
             raise InputDataError(f"{fpath}: no sample boxes for the view-blended model; re-run extract-features "
                                  f"or set train_svm.view_blend: false")
         v = blend_coordinate(arr["box"])
-    mine = miner(spec_doc, jobs, blend) if sc.hard_negative_rounds > 0 else None
+    groups = None
+    if sc.cv_groups == "sequence":
+        if "seq" not in arr or len(arr["seq"]) != len(y):
+            raise InputDataError(f"{fpath}: no sample sequences for train_svm.cv_groups: sequence; re-run "
+                                 f"extract-features or set train_svm.cv_groups: none")
+        groups = np.asarray(arr["seq"], np.int64)
+    mine = miner(spec_doc, jobs, blend, groups is not None) if sc.hard_negative_rounds > 0 else None
     model, report = train(X, y, c_grid=sc.c_grid, cv_folds=sc.cv_folds,
                           hard_negative_rounds=sc.hard_negative_rounds,
                           hard_negatives_per_round=sc.hard_negatives_per_round, platt_holdout=sc.platt_holdout,
-                          seed=sc.seed, mine=mine, jobs=jobs, v=v)
+                          seed=sc.seed, mine=mine, jobs=jobs, v=v, groups=groups)
     from .. import __version__
 
     model.meta = {"name": name, "descriptor": spec_doc["descriptor"]["descriptor"],
