@@ -177,7 +177,7 @@ def main(argv=None) -> int:
         f"synth:\n  preset: mixed\n  sequences: {args.sequences}\n  frames: {args.frames}\n  seed: {args.seed}\n"
         f"  write_video: false\n"
         f"extract_features:\n  descriptor: ram-hog\n  frame_step: 3\n  negatives_per_frame: 30\n"
-        f"train_svm:\n  c_grid: [0.01, 0.03, 0.1, 0.3, 1.0]\n  cv_folds: 3\n"
+        f"train_svm:\n  c_grid: [0.01, 0.1, 1.0]\n  cv_folds: 3\n"
         f"detect:\n  threshold: {SCAN_THRESHOLD}\n")
     env = dict(os.environ)
     data = ws / "data"

@@ -14,9 +14,9 @@ class SvmConfig:
     """Linear SVM with C by cross-validation, hard-negative mining and a Platt posterior."""
 
     name: str = ""  # models/<name>/; empty = the features name
-    c_grid: tuple[float, ...] = (0.003, 0.01, 0.03, 0.1, 0.3, 1.0)  # candidate C values, chosen by cross-validation
+    c_grid: tuple[float, ...] = (0.001, 0.01, 0.1, 1.0)  # candidate C values, chosen by cross-validation
     cv_folds: int = 3  # folds of the C cross-validation (stratified)
-    cv_groups: str = "sequence"  # sequence: each fold keeps whole training sequences out, so C is chosen for footage the fit has not seen (window folds put one person's neighbouring frames on both sides) | none: window folds
+    cv_groups: str = "none"  # none: window folds | sequence: each fold keeps whole training sequences out, so C is chosen for footage the fit has not seen (window folds put one person's neighbouring frames on both sides and overstate: final-round CV AP 0.97 → 0.86 on make model's set). Measured, not adopted: make model's recipe with it (and C 0.03 in the grid) picks C 0.03 for 0.1: its held-out rigs 0.675 → 0.702 and the demo rig 0.805 → 0.835, but the real exhibition frame 0.146 → 0.126 (prior protocol 0.068 → 0.048); on the demo's one-rig set it picks C 0.3, held-out demo-rig AP50 0.795 → 0.794 and make demo's tracking falls (MOTA 0.601 → 0.552, IDF1 0.688 → 0.568)
     hard_negative_rounds: int = 2  # rounds of mining false positives on person-free regions of training frames
     hard_negatives_per_round: int = 4000  # cap on mined windows added per round
     view_blend: bool = False  # RAM descriptors: two templates, a person seen from above and one seen from the side, blended by each box's aspect (omnitrack.detect.svm); twice the weights. For a model of one rig: the demo recipe's held-out AP50 (8 sequences) 0.795 → 0.819; off by default because a model of many rigs generalises worse with it (make model's recipe: its held-out rigs 0.675 → 0.684, but the demo rig 0.805 → 0.733 and the real exhibition frame 0.146 → 0.079), and make demo's tracking loses identity (AP50 0.742 → 0.751, MOTA 0.601 → 0.617, IDF1 0.688 → 0.579)
