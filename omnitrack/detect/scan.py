@@ -238,18 +238,16 @@ class RamDetector:
         self.radial_search = tuple(float(v) for v in radial_search)
         self.height_search = tuple(float(v) for v in height_search)
         self.radial_margin = float(radial_margin)
-        self.blended = bool(getattr(model, "blended", False))
-        if self.blended:  # a view-blended model: its template at each window's viewing coordinate
-            from .svm import blend_coordinate
-
-            self._w1, self._w2 = model.templates()
-            self._v = blend_coordinate(self.boxes).astype(np.float32)
+        self.blended = bool(getattr(model, "blended", False))  # a view-blended model (omnitrack.detect.svm)
         if extractor.fast_scan:
             nbr = (sp.cells_radial - sp.block) // sp.block_stride + 1
             nba = (sp.cells_angular - sp.block) // sp.block_stride + 1
             if self.blended:  # a row's windows share one box size, so one template per row
+                from .svm import blend_coordinate
+
                 first = np.minimum(np.searchsorted(self.row_of, np.arange(len(self.rows))), len(self.row_of) - 1)
-                self._W = np.ascontiguousarray(model.weights_at(self._v[first]).reshape(len(self.rows), nbr, nba, -1))
+                v = blend_coordinate(self.boxes[first])
+                self._W = np.ascontiguousarray(model.weights_at(v).reshape(len(self.rows), nbr, nba, -1))
                 self._row_w = np.arange(len(self.rows), dtype=np.int64)
             else:
                 self._W = np.ascontiguousarray(self._w.reshape(1, nbr, nba, -1))
