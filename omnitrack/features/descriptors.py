@@ -200,13 +200,12 @@ class RamExtractor:
             t1 = time.perf_counter()
             K.integral_into(S, self._H)
         elif colour:  # the strongest channel's gradient per pixel (Dalal & Triggs), binning and integral: one pass
-            if img.dtype == np.uint8:  # = K.integral_colour_orientations_into, with the gradient images kept
+            if img.dtype == np.uint8:  # the gradient images in buffers kept from frame to frame
                 if self._cg is None or self._cg.shape[1:] != img.shape[:2]:
                     self._cg = np.zeros((2,) + img.shape[:2], np.float32)
-                K.colour_gradient_image_into(img, self._cg[0], self._cg[1])
-                K.integral_gradient_orientations_into(S, self._cg[0], self._cg[1], self._gpix, self._gstart,
-                                                      self._gcos, self._gsin, self._gjr, self._gjt,
-                                                      float(self.spec.min_gradient))
+                K.integral_colour_orientations_into(S, img, self._gpix, self._gstart, self._gcos, self._gsin,
+                                                    self._gjr, self._gjt, float(self.spec.min_gradient),
+                                                    self._cg[0], self._cg[1])
             else:  # other dtypes (not what gray_of hands out): the gradient images first, same pass after
                 gx, gy = colour_gradients(img)
                 K.integral_gradient_orientations_into(S, gx, gy, self._gpix, self._gstart, self._gcos, self._gsin,

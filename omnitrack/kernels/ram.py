@@ -822,17 +822,15 @@ def colour_gradient_image_into(img, gx, gy):
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
-def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
+def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin, gx, gy):
     """:func:`integral_image_orientations_into` for an 8-bit (h, w, 3) colour frame: each lattice pixel's gradient
     from its channel with the largest central-difference gradient (Dalal & Triggs's colour HOG, the rule of
     ``colour_gradients``; :func:`colour_gradient_image_into`), then the same frame rotation, orientation, vote and
     running sums (:func:`integral_gradient_orientations_into`). Equal channels give
     :func:`integral_image_orientations_into` of one channel bit for bit; any frame gives
     :func:`integral_gradient_orientations_into` of ``colour_gradients(img)`` bit for bit. ``pix`` are flat pixel
-    indices ``y·w + x`` off the image border, as for the gray kernel. Allocates the two gradient images; the
-    extractor calls the two kernels with buffers of its own."""
-    gx = np.zeros((img.shape[0], img.shape[1]), np.float32)
-    gy = np.zeros((img.shape[0], img.shape[1]), np.float32)
+    indices ``y·w + x`` off the image border, as for the gray kernel. ``gx, gy``: float32 (h, w) buffers for the
+    gradient images (their border pixels are never read, so any values there do)."""
     colour_gradient_image_into(img, gx, gy)
     return integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft, gmin)
 

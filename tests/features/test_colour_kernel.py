@@ -34,8 +34,9 @@ def inner_of(lat, img):
 def fused(img, lat, fr, ft, k=9):
     inner, start = inner_of(lat, img)
     S = np.full((lat.nr + 1, lat.na + 1, k), np.nan)
+    g = np.zeros(img.shape[:2], np.float32)
     K.integral_colour_orientations_into(S, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
-                                        fr[inner], ft[inner])
+                                        fr[inner], ft[inner], 0.0, g, g.copy())
     return S
 
 

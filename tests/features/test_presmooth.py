@@ -112,8 +112,9 @@ def test_gradient_floor_drops_exactly_the_weak_pixels_votes(kernel):
                                            ones[inner], ones[inner], g)
     else:  # equal channels: the colour kernel is the gray one
         col = np.ascontiguousarray(np.repeat(img[:, :, None], 3, axis=2))
+        buf = np.zeros(col.shape[:2], np.float32)
         K.integral_colour_orientations_into(got, col, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
-                                            ones[inner], ones[inner], g)
+                                            ones[inner], ones[inner], g, buf, buf.copy())
     np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
     full = np.full_like(want, np.nan)
     K.integral_image_orientations_into(full, img, lat.pix[inner], start, lat.cosp[inner], lat.sinp[inner],
