@@ -175,6 +175,12 @@ track:
   cross_rows: 5  # rows each side of an ambiguous interval giving position and velocity
   cross_max_len: 8  # longer close intervals are left alone (extrapolation too uncertain)
   cross_margin: 0.5  # swap only when the swapped links are cheaper by this (person sizes)
+  identity_weight: 1.0  # association cost per unit colour-signature distance (frames read); 0 = off
+  identity_rate: 0.1  # EMA weight of a new isolated detection's signature in the track's template
+  identity_isolation: 1.0  # detections closer than this (person sizes) to another leave templates alone
+  cross_identity: 2.0  # signature weight in the crossing test (person sizes per unit); 0 = motion only
+  cross_identity_max_len: 30  # longer close intervals than cross_max_len, up to this: signatures decide
+  cross_identity_margin: 0.2  # ... swapping when the swapped pairs' distances are smaller by this
   merge_fragments: true  # join a track that ends to one starting shortly after with compatible motion
   merge_gap: 30  # largest gap (frames) between the fragments
   merge_overlap: 2  # largest overlap (frames) between the fragments

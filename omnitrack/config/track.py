@@ -96,6 +96,12 @@ class TrackConfig:
     cross_rows: int = 5                  # rows each side of an ambiguous interval giving position and velocity
     cross_max_len: int = 8               # longer close intervals are left alone (extrapolation too uncertain)
     cross_margin: float = 0.5            # swap only when the swapped links are cheaper by this (person sizes)
+    identity_weight: float = 1.0         # association cost per unit colour-signature distance (frames read); 0 = off
+    identity_rate: float = 0.1           # EMA weight of a new isolated detection's signature in the track's template
+    identity_isolation: float = 1.0      # detections closer than this (person sizes) to another leave templates alone
+    cross_identity: float = 2.0          # signature weight in the crossing test (person sizes per unit); 0 = motion only
+    cross_identity_max_len: int = 30     # longer close intervals than cross_max_len, up to this: signatures decide
+    cross_identity_margin: float = 0.2   # ... swapping when the swapped pairs' distances are smaller by this
     merge_fragments: bool = True         # join a track that ends to one starting shortly after with compatible motion
     merge_gap: int = 30                  # largest gap (frames) between the fragments
     merge_overlap: int = 2               # largest overlap (frames) between the fragments
@@ -136,12 +142,18 @@ class TrackConfig:
         for k in ("birth_k", "death_m"):
             if getattr(self, k) < 1:
                 bad(k, getattr(self, k), "an integer >= 1")
+        for k in ("identity_weight", "identity_rate", "identity_isolation", "cross_identity", "cross_identity_margin"):
+            if getattr(self, k) < 0:
+                bad(k, getattr(self, k), "a value >= 0")
+        if self.identity_rate > 1:
+            bad("identity_rate", self.identity_rate, "a value in [0, 1]")
         for k in ("merge_gate", "cross_close"):
             if not getattr(self, k) > 0:
                 bad(k, getattr(self, k), "a value > 0")
         if self.cross_margin < 0:
             bad("cross_margin", self.cross_margin, "a value >= 0")
-        for k in ("extend_misses", "extend_velocity_rows", "merge_gap", "cross_rows", "cross_max_len"):
+        for k in ("extend_misses", "extend_velocity_rows", "merge_gap", "cross_rows", "cross_max_len",
+                  "cross_identity_max_len"):
             if getattr(self, k) < 1:
                 bad(k, getattr(self, k), "an integer >= 1")
         for k in ("birth_misses", "reid_window", "merge_overlap", "seed_min_hits"):

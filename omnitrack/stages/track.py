@@ -544,8 +544,13 @@ def track_one(job: dict) -> dict:
         # the frames as the model's extractor reads them (colour for a colour-gradient model), as detect does
         reader = SequentialFrames(src.frames(), name=seq, to_gray=lambda im: gray_of(im, fspec))
         appearance = appearance_for_camera(model, app_cam, reader)
+    identity = None
+    if appearance is not None and (cfg.identity_weight > 0 or cfg.cross_identity > 0):
+        from ..track.identity import DetectionSignatures
+
+        identity = DetectionSignatures(reader.raw, centre, app_cam.image_size)
     tr = track_sequence(det, cfg, centre, camera=camera if cfg.tracker == "polar-pf" else None, frames=frames,
-                        rng=rng, appearance=appearance)
+                        rng=rng, appearance=appearance, identity=identity)
     out = job["outputs"]
     tables.write_tracks(out["csv"], tr)
     lines = []
@@ -562,6 +567,7 @@ def track_one(job: dict) -> dict:
             "radial": "elevation" if (camera is not None and cfg.tracker == "polar-pf"
                                       and getattr(camera, "is_parametric", False)) else "radius",
             "observation": "detections+appearance" if appearance is not None else "detections",
+            "identity": identity is not None,
             **({"appearance": {"model": app["model"], "source": app["source"], "camera": app["camera"],
                                "histograms": appearance.n_frames, "windows": appearance.n_windows,
                                "seconds_histogram": round(appearance.seconds_histogram, 3),

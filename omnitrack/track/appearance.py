@@ -37,6 +37,7 @@ class SequentialFrames:
         self._gray = to_gray
         self._index = -1
         self._image = None
+        self._raw = None
         self.decode_seconds = 0.0
 
     def __call__(self, frame_index: int) -> np.ndarray | None:
@@ -54,13 +55,20 @@ class SequentialFrames:
                 self._index, self._image = 1 << 62, None
                 break
             idx, img = (item.index, item.image) if hasattr(item, "image") else item
-            self._index, self._image = int(idx), img
+            self._index, self._image, self._raw = int(idx), img, img
         self.decode_seconds += time.perf_counter() - t0
         if self._index != f or self._image is None:
             return None
         if not isinstance(self._image, np.ndarray) or self._image.ndim != 2 or self._image.dtype != np.float32:
             self._image = self._gray(self._image)
         return self._image
+
+    def raw(self, frame_index: int) -> np.ndarray | None:
+        """The frame ``frame_index`` as decoded (colour for a colour video), before the conversion; None when the
+        source has no such frame. Reads forward like :meth:`__call__`."""
+        if self(frame_index) is None:
+            return None
+        return self._raw
 
 
 def _unique_rows(wins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

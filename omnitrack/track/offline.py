@@ -303,7 +303,7 @@ def _fit_end(xy, frames, sel):
     return p.mean(axis=0) + v * (f[-1] - f.mean()), v
 
 
-def resolve_crossings(tab, cfg, centre) -> np.ndarray:
+def resolve_crossings(tab, cfg, centre, identity=None) -> np.ndarray:
     """Undo identity swaps where two tracks come close (people crossing or passing each other).
 
     For every pair of tracks, each maximal run of common frames in which their boxes are closer than
@@ -312,7 +312,16 @@ def resolve_crossings(tab, cfg, centre) -> np.ndarray:
     identities (i before → i after, j → j) is compared with that of swapping them (i before → j after): the cost of
     a link is the normalised distance between the before side extrapolated to the first frame after e and the after
     side, plus the same backwards. When swapping is cheaper by ``cross_margin``, the rows of both tracks from the
-    frame of closest approach on are exchanged."""
+    frame of closest approach on are exchanged.
+
+    With ``identity`` (the :class:`~omnitrack.track.identity.DetectionSignatures` of the forward pass), the mean
+    signatures of the same rows are compared too, and ``cross_identity`` × the sum of each side's Hellinger
+    distances joins its motion cost: people who meet and turn back look like a crossing to the motion test alone,
+    which would undo the forward pass's signature-informed choice. Close intervals longer than ``cross_max_len``
+    (too long to extrapolate), up to ``cross_identity_max_len``, are then decided by the signatures alone (margin
+    ``cross_identity_margin``)."""
+    use_id = identity is not None and cfg.cross_identity > 0
+    max_len = max(cfg.cross_max_len, cfg.cross_identity_max_len) if use_id else cfg.cross_max_len
     tracks = _rows_by_track(tab)
     if len(tracks) < 2:
         return tab
@@ -345,9 +354,18 @@ def resolve_crossings(tab, cfg, centre) -> np.ndarray:
                         st = w
                 runs.append((st, idx[-1]))
                 for s, e in runs:
-                    if s < k_rows or e + k_rows >= len(common) or common[e] - common[s] + 1 > cfg.cross_max_len:
+                    span = common[e] - common[s] + 1
+                    if s < k_rows or e + k_rows >= len(common) or span > max_len:
                         continue
                     pre, post = np.arange(s - k_rows, s), np.arange(e + 1, e + 1 + k_rows)
+                    app = _link_signatures(identity, ra[ia], rb[ib], pre, post) if use_id else None
+                    if span > cfg.cross_max_len:  # too long for the motion test: the signatures alone
+                        if app is None or not app[1] + cfg.cross_identity_margin < app[0]:
+                            continue
+                        keep, swap, margin = 1.0, 0.0, 0.0
+                    else:
+                        keep = swap = None
+                        margin = cfg.cross_margin
                     fa, fb = common.astype(float), common.astype(float)
                     pa0, va0 = _fit_end(xa, fa, pre)
                     pb0, vb0 = _fit_end(xb, fb, pre)
@@ -359,9 +377,13 @@ def resolve_crossings(tab, cfg, centre) -> np.ndarray:
                     def link(p0, v0, p1, v1):
                         return (np.linalg.norm(p0 + v0 * dt - p1) + np.linalg.norm(p1 - v1 * dt - p0)) / sz
 
-                    keep = link(pa0, va0, pa1, va1) + link(pb0, vb0, pb1, vb1)
-                    swap = link(pa0, va0, pb1, vb1) + link(pb0, vb0, pa1, va1)
-                    if swap + cfg.cross_margin < keep:
+                    if keep is None:
+                        keep = link(pa0, va0, pa1, va1) + link(pb0, vb0, pb1, vb1)
+                        swap = link(pa0, va0, pb1, vb1) + link(pb0, vb0, pa1, va1)
+                        if app is not None:
+                            keep += cfg.cross_identity * app[0]
+                            swap += cfg.cross_identity * app[1]
+                    if swap + margin < keep:
                         m = int(common[s + int(np.argmin(np.linalg.norm(xa - xb, axis=1)[s:e + 1]))])
                         la_, lb_ = ra[ra["frame"] >= m].copy(), rb[rb["frame"] >= m].copy()
                         la_["track_id"], lb_["track_id"] = b, a
@@ -373,13 +395,27 @@ def resolve_crossings(tab, cfg, centre) -> np.ndarray:
     return allr[np.lexsort((allr["track_id"], allr["frame"]))]
 
 
-def refine(tab, detections, cfg, centre, n_frames: int | None = None) -> np.ndarray:
+def _link_signatures(identity, rows_a, rows_b, pre, post):
+    """(keep, swap) sums of Hellinger distances between the mean signatures of two tracks' rows before (``pre``)
+    and after (``post``) a close interval: a before → a after plus b → b, and a → b plus b → a; None when a side has
+    no signature."""
+    from .identity import hellinger, mean_signature
+
+    s = [mean_signature(identity.rows(r[idx])) for r, idx in ((rows_a, pre), (rows_a, post), (rows_b, pre),
+                                                               (rows_b, post))]
+    if any(not v.any() for v in s):
+        return None
+    d = hellinger(np.stack(s[::2]), np.stack(s[1::2]))  # rows: a, b before; columns: a, b after
+    return float(d[0, 0] + d[1, 1]), float(d[0, 1] + d[1, 0])
+
+
+def refine(tab, detections, cfg, centre, n_frames: int | None = None, identity=None) -> np.ndarray:
     """The offline passes enabled in ``cfg``: extension and offline births, crossing resolution, fragment
     merging."""
     if cfg.extend_tracks or cfg.seed_min_hits > 0:
         tab = extend_tracks(tab, detections, cfg, centre, n_frames)
     if cfg.resolve_crossings:  # after the extension, which gives tracks born at a crossing rows before it
-        tab = resolve_crossings(tab, cfg, centre)
+        tab = resolve_crossings(tab, cfg, centre, identity)
     if cfg.merge_fragments:
         tab = merge_fragments(tab, cfg, centre)
     return tab

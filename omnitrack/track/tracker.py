@@ -45,6 +45,7 @@ class Track:
     last_box: tuple = ()          # output box at last_frame
     rows: list = field(default_factory=list)   # rows produced while tentative / reacquiring (emitted at confirmation)
     reacq_hits: int = 0           # matches since a lost track was re-associated
+    ident: np.ndarray | None = None  # identity signature template (:mod:`omnitrack.track.identity`), when frames are read
 
 
 class _Manager:
@@ -57,6 +58,9 @@ class _Manager:
         self._next_key = 0
         self._next_id = 1
         self._rows: list[tuple] = []
+        self.identity = None   # a DetectionSignatures (PolarTracker with frames), else None
+        self._sig = None       # this frame's detection signatures (M, D), or None
+        self._isolated = None  # (M,) bool: no other detection of the frame within identity_isolation
 
     # --- subclass hooks -----------------------------------------------------------------------------------------
     def new_model(self, box, prob, frame):
@@ -87,6 +91,7 @@ class _Manager:
         for t in self.tracks:
             t.model.predict(frame)
         self.observe(frame)
+        self._frame_signatures(frame, boxes)
         # two-stage association (ByteTrack): every track against the high-score detections, then the confirmed
         # tracks left over against the low-score ones; only high-score detections start tracks
         high = probs >= cfg.birth_prob
@@ -100,7 +105,7 @@ class _Manager:
         used[matched_d] = True
         mt = set(matched_t)
         for ti, di in zip(matched_t, matched_d):
-            self._matched(self.tracks[ti], frame, boxes[di], probs[di])
+            self._matched(self.tracks[ti], frame, boxes[di], probs[di], di)
         survivors = []
         for i, t in enumerate(self.tracks):
             if i not in mt:
@@ -128,7 +133,7 @@ class _Manager:
                 dup = np.any(np.isfinite(cc) & (cc < cfg.birth_suppress), axis=0)
                 free = free[~dup]
             for j in free:
-                self._birth(frame, boxes[j], probs[j])
+                self._birth(frame, boxes[j], probs[j], j)
 
     def _associate(self, ti, di, boxes) -> tuple[list, list]:
         """Hungarian matching of tracks ``ti`` (indices into self.tracks) to detections ``di`` on the gated cost;
@@ -139,7 +144,7 @@ class _Manager:
             return [], []
         cfg = self.cfg
         tracks = [self.tracks[i] for i in ti]
-        c = self.cost(tracks, boxes[di])
+        c = self.cost(tracks, boxes[di]) + self._identity_cost(tracks, di)
         pen = np.array([cfg.miss_penalty * min(t.misses, 20) + (0.01 if t.status == TENTATIVE else 0.0)
                         for t in tracks])
         c = c + pen[:, None]
@@ -150,10 +155,55 @@ class _Manager:
         ok = finite[ri, ci]
         return [ti[k] for k in ri[ok]], [int(di[k]) for k in ci[ok]]
 
-    def _birth(self, frame, box, prob):
+    # --- identity signatures ------------------------------------------------------------------------------------
+    def _frame_signatures(self, frame: int, boxes: np.ndarray) -> None:
+        self._sig = self._isolated = None
+        if self.identity is None or not len(boxes) or self.cfg.identity_weight <= 0:
+            return
+        sig = self.identity.detections(frame, boxes)
+        if sig is None:
+            return
+        self._sig = sig
+        xy = from_polar(boxes[:, 0], 0.5 * (boxes[:, 2] + boxes[:, 3]), self.centre)
+        w, length = person_size(boxes, self.cfg.min_size_px)
+        size = np.hypot(w, length) / np.sqrt(2.0)
+        d = np.linalg.norm(xy[:, None] - xy[None], axis=2) / (0.5 * (size[:, None] + size[None]))
+        np.fill_diagonal(d, np.inf)
+        self._isolated = d.min(axis=1) >= self.cfg.identity_isolation if len(boxes) > 1 else np.ones(1, bool)
+
+    def _identity_cost(self, tracks, di) -> np.ndarray | float:
+        """(T, M) identity term of the association cost: ``identity_weight`` × the Hellinger distance between the
+        track's template and the detection's signature; a neutral 0.3 × weight where either is missing."""
+        w = self.cfg.identity_weight
+        if self._sig is None or w <= 0:
+            return 0.0
+        from .identity import hellinger
+
+        sig = self._sig[np.asarray(di, dtype=int)]
+        out = np.full((len(tracks), len(sig)), 0.3)
+        for k, t in enumerate(tracks):
+            if t.ident is not None:
+                out[k] = hellinger(t.ident[None], sig)[0]
+        return w * np.where(np.isfinite(out), out, 0.3)
+
+    def _update_identity(self, t: Track, det_index) -> None:
+        if self._sig is None or det_index is None:
+            return
+        s = self._sig[int(det_index)]
+        if not s.any():
+            return
+        if t.ident is None:
+            t.ident = s.astype(float)
+        elif self._isolated[int(det_index)]:  # two people close together: their boxes mix, keep the template
+            a = self.cfg.identity_rate
+            m = (1 - a) * t.ident ** 2 + a * s.astype(float) ** 2
+            t.ident = np.sqrt(m / m.sum())
+
+    def _birth(self, frame, box, prob, det_index=None):
         cfg = self.cfg
         t = Track(key=self._next_key, model=self.new_model(box, prob, frame), dtheta=float(box[1]),
                   length=float(box[3] - box[2]), score=float(prob), last_frame=frame)
+        self._update_identity(t, det_index)
         self._next_key += 1
         t.last_box = self.estimate_box(t)
         t.rows.append((frame, t.last_box, t.score))
@@ -161,8 +211,9 @@ class _Manager:
             self._confirm(t)
         self.tracks.append(t)
 
-    def _matched(self, t: Track, frame, box, prob):
+    def _matched(self, t: Track, frame, box, prob, det_index=None):
         cfg = self.cfg
+        self._update_identity(t, det_index)
         a = cfg.size_smoothing
         t.dtheta = (1 - a) * t.dtheta + a * float(box[1])
         t.length = (1 - a) * t.length + a * float(box[3] - box[2])
@@ -387,9 +438,12 @@ class PolarTracker(_Manager):
     :class:`~omnitrack.track.likelihood.AppearanceLikelihood`; ``rng`` defaults to ``default_rng(cfg.seed)``.
     """
 
-    def __init__(self, cfg, centre, camera=None, appearance=None, rng: np.random.Generator | None = None):
+    def __init__(self, cfg, centre, camera=None, appearance=None, rng: np.random.Generator | None = None,
+                 identity=None):
         super().__init__(cfg, centre)
         from .motion import RotationalMotion
+
+        self.identity = identity if cfg.identity_weight > 0 or cfg.cross_identity > 0 else None
 
         self.radial = radial_map(camera)
         self.motion = RotationalMotion(cfg, self.radial)
@@ -414,7 +468,7 @@ class PolarTracker(_Manager):
             det = np.asarray(detections)
             det = det[det["prob"] >= min(cfg.min_prob, cfg.extend_min_prob)] if len(det) else det
             n = (max(frames) + 1) if frames is not None and len(frames) else None
-            tab = refine(tab, det, cfg, self.centre, n)
+            tab = refine(tab, det, cfg, self.centre, n, identity=self.identity)
         return tab
 
     def observe(self, frame: int) -> None:
@@ -459,19 +513,20 @@ class PolarTracker(_Manager):
         return np.where(d <= gate[:, None], d, np.inf)
 
 
-def make_tracker(cfg, centre, camera=None, appearance=None, rng=None):
-    """The tracker named by ``cfg.tracker``."""
+def make_tracker(cfg, centre, camera=None, appearance=None, rng=None, identity=None):
+    """The tracker named by ``cfg.tracker`` (``identity``: a DetectionSignatures over the frames, polar-pf only:
+    the SORT-like baseline stays geometry-only)."""
     if cfg.tracker == "kalman-xy":
         from .kalman_xy import KalmanXYTracker
 
         return KalmanXYTracker(cfg, centre)
-    return PolarTracker(cfg, centre, camera=camera, appearance=appearance, rng=rng)
+    return PolarTracker(cfg, centre, camera=camera, appearance=appearance, rng=rng, identity=identity)
 
 
 def track_sequence(detections: np.ndarray, cfg, centre, camera=None, appearance=None, frames=None,
-                   rng: np.random.Generator | None = None) -> np.ndarray:
+                   rng: np.random.Generator | None = None, identity=None) -> np.ndarray:
     """Detections table → tracks table with the tracker ``cfg.tracker`` (a pure function of its inputs)."""
-    return make_tracker(cfg, centre, camera, appearance, rng).run(detections, frames)
+    return make_tracker(cfg, centre, camera, appearance, rng, identity).run(detections, frames)
 
 
 __all__ = ["PolarTracker", "Track", "make_tracker", "track_sequence", "TENTATIVE", "CONFIRMED", "LOST"]
