@@ -176,6 +176,7 @@ track:
   cross_max_len: 8  # longer close intervals are left alone (extrapolation too uncertain)
   cross_margin: 0.5  # swap only when the swapped links are cheaper by this (person sizes)
   identity_weight: 1.0  # association cost per unit colour-signature distance (frames read); 0 = off
+  identity_gate: 0.7  # a detection further than this from a track's template is not associated
   identity_rate: 0.1  # EMA weight of a new isolated detection's signature in the track's template
   identity_isolation: 1.0  # detections closer than this (person sizes) to another leave templates alone
   cross_identity: 2.0  # signature weight in the crossing test (person sizes per unit); 0 = motion only
@@ -185,6 +186,8 @@ track:
   merge_gap: 30  # largest gap (frames) between the fragments
   merge_overlap: 2  # largest overlap (frames) between the fragments
   merge_gate: 1.0  # both predictions within this many person sizes (+ gate_growth per gap frame)
+  merge_identity: 1.0  # signature weight ranking merge candidates (frames read); 0 = motion only
+  merge_identity_max: 0.5  # fragments whose end signatures are further apart than this are not merged
   iou_threshold: 0.2  # minimum axis-aligned IoU for a kalman-xy association
   kalman_q: 0.05  # process noise, fraction of the box size per frame
   kalman_r: 0.1  # measurement noise, fraction of the box size

@@ -97,6 +97,7 @@ class TrackConfig:
     cross_max_len: int = 8               # longer close intervals are left alone (extrapolation too uncertain)
     cross_margin: float = 0.5            # swap only when the swapped links are cheaper by this (person sizes)
     identity_weight: float = 1.0         # association cost per unit colour-signature distance (frames read); 0 = off
+    identity_gate: float = 0.7           # a detection further than this from a track's template is not associated
     identity_rate: float = 0.1           # EMA weight of a new isolated detection's signature in the track's template
     identity_isolation: float = 1.0      # detections closer than this (person sizes) to another leave templates alone
     cross_identity: float = 2.0          # signature weight in the crossing test (person sizes per unit); 0 = motion only
@@ -106,6 +107,8 @@ class TrackConfig:
     merge_gap: int = 30                  # largest gap (frames) between the fragments
     merge_overlap: int = 2               # largest overlap (frames) between the fragments
     merge_gate: float = 1.0              # both predictions within this many person sizes (+ gate_growth per gap frame)
+    merge_identity: float = 1.0          # signature weight ranking merge candidates (frames read); 0 = motion only
+    merge_identity_max: float = 0.5      # fragments whose end signatures are further apart than this are not merged
     # --- kalman-xy baseline ---------------------------------------------------------------------------------------
     iou_threshold: float = 0.2           # minimum axis-aligned IoU for a kalman-xy association
     kalman_q: float = 0.05               # process noise, fraction of the box size per frame
@@ -142,7 +145,8 @@ class TrackConfig:
         for k in ("birth_k", "death_m"):
             if getattr(self, k) < 1:
                 bad(k, getattr(self, k), "an integer >= 1")
-        for k in ("identity_weight", "identity_rate", "identity_isolation", "cross_identity", "cross_identity_margin"):
+        for k in ("identity_weight", "identity_rate", "identity_isolation", "cross_identity", "cross_identity_margin",
+                  "merge_identity", "merge_identity_max", "identity_gate"):
             if getattr(self, k) < 0:
                 bad(k, getattr(self, k), "a value >= 0")
         if self.identity_rate > 1:

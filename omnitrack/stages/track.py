@@ -545,7 +545,7 @@ def track_one(job: dict) -> dict:
         reader = SequentialFrames(src.frames(), name=seq, to_gray=lambda im: gray_of(im, fspec))
         appearance = appearance_for_camera(model, app_cam, reader)
     identity = None
-    if appearance is not None and (cfg.identity_weight > 0 or cfg.cross_identity > 0):
+    if appearance is not None and max(cfg.identity_weight, cfg.cross_identity, cfg.merge_identity) > 0:
         from ..track.identity import DetectionSignatures
 
         identity = DetectionSignatures(reader.raw, centre, app_cam.image_size)

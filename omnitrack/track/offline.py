@@ -227,18 +227,28 @@ def extend_tracks(tab, detections, cfg, centre, n_frames: int | None = None) -> 
     return allr[np.lexsort((allr["track_id"], allr["frame"]))]
 
 
-def merge_fragments(tab, cfg, centre) -> np.ndarray:
-    """Join track fragments of one person (module doc); the later fragment takes the earlier one's id."""
+def merge_fragments(tab, cfg, centre, identity=None) -> np.ndarray:
+    """Join track fragments of one person (module doc); the later fragment takes the earlier one's id.
+
+    With ``identity`` (the forward pass's :class:`~omnitrack.track.identity.DetectionSignatures`), the mean
+    signatures of the ``cross_rows`` rows at the end of one fragment and the start of the other must be within
+    ``merge_identity_max`` (Hellinger distance), and ``merge_identity`` × that distance ranks the candidates."""
     tracks = _rows_by_track(tab)
     if len(tracks) < 2:
         return tab
     info = {}
     n = cfg.extend_velocity_rows
+    use_id = identity is not None and cfg.merge_identity > 0
+    if use_id:
+        from .identity import hellinger, mean_signature
     for i, rows in tracks.items():
         b = _boxes(rows)
         xy = _xy(b, centre)
         info[i] = dict(f0=int(rows["frame"][0]), f1=int(rows["frame"][-1]), b0=b[0], b1=b[-1], p0=xy[0], p1=xy[-1],
                        v0=_velocity(xy, rows["frame"], n), v1=_velocity(xy, rows["frame"], -n))
+        if use_id:
+            info[i]["s0"] = mean_signature(identity.rows(rows[:cfg.cross_rows]))
+            info[i]["s1"] = mean_signature(identity.rows(rows[-cfg.cross_rows:]))
     pairs = []
     for a, ia in info.items():
         for b, ib in info.items():
@@ -254,7 +264,13 @@ def merge_fragments(tab, cfg, centre) -> np.ndarray:
             fwd = _norm_dist(ia["p1"] + ia["v1"] * gap, ia["b1"], ib["b0"][None], centre, cfg.min_size_px)[0]
             bwd = _norm_dist(ib["p0"] - ib["v0"] * gap, ib["b0"], ia["b1"][None], centre, cfg.min_size_px)[0]
             if fwd <= gate and bwd <= gate:
-                pairs.append((max(fwd, bwd) + 0.01 * g, a, b))
+                cost = max(fwd, bwd) + 0.01 * g
+                if use_id and ia["s1"].any() and ib["s0"].any():
+                    d = float(hellinger(ia["s1"][None], ib["s0"][None])[0, 0])
+                    if d > cfg.merge_identity_max:
+                        continue  # someone else
+                    cost += cfg.merge_identity * d
+                pairs.append((cost, a, b))
     pairs.sort()
     succ, pred = {}, {}
     for _, a, b in pairs:
@@ -417,7 +433,7 @@ def refine(tab, detections, cfg, centre, n_frames: int | None = None, identity=N
     if cfg.resolve_crossings:  # after the extension, which gives tracks born at a crossing rows before it
         tab = resolve_crossings(tab, cfg, centre, identity)
     if cfg.merge_fragments:
-        tab = merge_fragments(tab, cfg, centre)
+        tab = merge_fragments(tab, cfg, centre, identity)
     return tab
 
 

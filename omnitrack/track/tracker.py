@@ -173,7 +173,8 @@ class _Manager:
 
     def _identity_cost(self, tracks, di) -> np.ndarray | float:
         """(T, M) identity term of the association cost: ``identity_weight`` × the Hellinger distance between the
-        track's template and the detection's signature; a neutral 0.3 × weight where either is missing."""
+        track's template and the detection's signature (a neutral 0.3 where either is missing); ``inf`` (gated
+        out) where the distance exceeds ``identity_gate``."""
         w = self.cfg.identity_weight
         if self._sig is None or w <= 0:
             return 0.0
@@ -184,7 +185,9 @@ class _Manager:
         for k, t in enumerate(tracks):
             if t.ident is not None:
                 out[k] = hellinger(t.ident[None], sig)[0]
-        return w * np.where(np.isfinite(out), out, 0.3)
+        out = np.where(np.isfinite(out), out, 0.3)
+        # a detection that looks like somebody else is no continuation of the track, however close
+        return np.where(out > self.cfg.identity_gate, np.inf, w * out)
 
     def _update_identity(self, t: Track, det_index) -> None:
         if self._sig is None or det_index is None:
@@ -443,7 +446,7 @@ class PolarTracker(_Manager):
         super().__init__(cfg, centre)
         from .motion import RotationalMotion
 
-        self.identity = identity if cfg.identity_weight > 0 or cfg.cross_identity > 0 else None
+        self.identity = identity if max(cfg.identity_weight, cfg.cross_identity, cfg.merge_identity) > 0 else None
 
         self.radial = radial_map(camera)
         self.motion = RotationalMotion(cfg, self.radial)

@@ -177,3 +177,37 @@ def test_identity_is_off_without_frames_and_with_zero_weights():
 def test_identity_config_validated(key, value):
     with pytest.raises(ConfigError, match=key):
         TrackConfig(**{key: value})
+
+
+def _handover():
+    # person a walks anticlockwise and leaves the view at frame 30; person b appears at frame 34 just where a
+    # would be by then and walks on the same way: one track fragment each, which the motion test would join
+    def a(f):
+        return (1.0 + 0.01 * f, 300.0) if f < 30 else None
+
+    def b(f):
+        return (1.0 + 0.01 * f, 300.0) if f >= 34 else None
+
+    return a, b
+
+
+@pytest.mark.parametrize("same_colour", [False, True])
+def test_fragments_of_different_people_are_not_merged(same_colour):
+    a, b = _handover()
+    frames = range(64)
+    det = make_dets([a, b], frames, rng=np.random.default_rng(3), jitter=0.005)
+    colours = [(0, 0, 230), (0, 0, 230) if same_colour else (230, 120, 0)]
+    imgs = _frames_with_people([a, b], colours, frames)
+    cfg = TrackConfig()
+    ids = {}
+    for name, ident in (("plain", None), ("identity", DetectionSignatures(imgs.get, CENTRE, SIZE))):
+        tr = track_sequence(det, cfg, CENTRE, frames=frames, identity=ident)
+        ia, ca = ids_of_person(tr, a, frames, tol=15)
+        ib, cb = ids_of_person(tr, b, frames, tol=15)
+        assert len(ia) == 1 and len(ib) == 1 and ca >= 28 and cb >= 28
+        ids[name] = (ia, ib)
+    assert ids["plain"][0] == ids["plain"][1]                 # geometry alone: one id for two people
+    if same_colour:
+        assert ids["identity"][0] == ids["identity"][1]       # a look-alike is still merged (motion decides)
+    else:
+        assert ids["identity"][0] != ids["identity"][1]       # a different look keeps its own id
