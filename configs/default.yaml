@@ -159,6 +159,7 @@ track:
   birth_suppress: 0.5  # no birth from a detection closer than this (cost units) to a confirmed track
   emit_tentative: true  # once confirmed, also output the frames a track spent tentative (offline)
   fill_gaps: true  # output missed frames (interpolated) once re-associated; else coast online
+  fill_max_gap: 5  # longest gap (missing frames) interpolated, online and when fragments merge; 0 = any
   size_smoothing: 0.4  # EMA weight of a new detection's polar box size
   min_size_px: 4.0  # floor of the person width / length, pixels
   extend_tracks: true  # extend every track backwards from its first frame through detections

@@ -76,6 +76,7 @@ class TrackConfig:
     birth_suppress: float = 0.5          # no birth from a detection closer than this (cost units) to a confirmed track
     emit_tentative: bool = True          # once confirmed, also output the frames a track spent tentative (offline)
     fill_gaps: bool = True               # output missed frames (interpolated) once re-associated; else coast online
+    fill_max_gap: int = 5                # longest gap (missing frames) interpolated, online and when fragments merge; 0 = any
     size_smoothing: float = 0.4          # EMA weight of a new detection's polar box size
     min_size_px: float = 4.0             # floor of the person width / length, pixels
     # --- offline refinement (polar-pf; omnitrack.track.offline) ---------------------------------------------------
@@ -160,7 +161,7 @@ class TrackConfig:
                   "cross_identity_max_len"):
             if getattr(self, k) < 1:
                 bad(k, getattr(self, k), "an integer >= 1")
-        for k in ("birth_misses", "reid_window", "merge_overlap", "seed_min_hits"):
+        for k in ("birth_misses", "reid_window", "merge_overlap", "seed_min_hits", "fill_max_gap"):
             if getattr(self, k) < 0:
                 bad(k, getattr(self, k), "an integer >= 0")
 

@@ -295,7 +295,7 @@ def merge_fragments(tab, cfg, centre, identity=None) -> np.ndarray:
                 continue
             r["track_id"] = i
             gap = int(r["frame"][0] - cur["frame"][-1])
-            if gap > 1:
+            if gap > 1 and (cfg.fill_max_gap <= 0 or gap - 1 <= cfg.fill_max_gap):
                 a, b = _boxes(cur[-1:])[0], _boxes(r[:1])[0]
                 fill = [_interp(a, b, m / gap) for m in range(1, gap)]
                 sc = 0.5 * (float(cur["score"][-1]) + float(r["score"][0]))

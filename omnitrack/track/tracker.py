@@ -241,7 +241,7 @@ class _Manager:
             return
         else:
             t.status = CONFIRMED
-            if cfg.fill_gaps and gap > 1:
+            if _fills(cfg, gap):
                 for k in range(1, gap):
                     self._emit(t, t.last_frame + k, _interp_box(t.last_box, new_box, k / gap))
             self._emit(t, frame, new_box)
@@ -252,7 +252,7 @@ class _Manager:
         prev = (t.last_frame, t.last_box)
         for fr, bx, sc in t.rows:
             g = fr - prev[0]
-            if self.cfg.fill_gaps and g > 1:
+            if _fills(self.cfg, g):
                 for k in range(1, g):
                     self._emit(t, prev[0] + k, _interp_box(prev[1], bx, k / g), sc)
             self._emit(t, fr, bx, sc)
@@ -315,6 +315,12 @@ class _Manager:
         out["x"], out["y"] = xy[:, 0], xy[:, 1]
         out["score"] = a[:, 6]
         return out
+
+
+def _fills(cfg, gap: int) -> bool:
+    """Whether a gap of ``gap`` frames between two output rows of one track is filled by interpolation
+    (``fill_gaps``, and at most ``fill_max_gap`` missing frames unless that is 0)."""
+    return bool(cfg.fill_gaps and gap > 1 and (cfg.fill_max_gap <= 0 or gap - 1 <= cfg.fill_max_gap))
 
 
 def _interp_box(a, b, s: float) -> tuple:

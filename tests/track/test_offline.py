@@ -89,11 +89,21 @@ def test_extension_stops_after_extend_misses():
 def test_fragmented_track_is_merged_and_the_gap_filled():
     a = [(f, 1, 1.0 + 0.02 * f, 250.0) for f in range(0, 20)]
     b = [(f, 7, 1.0 + 0.02 * f, 250.0) for f in range(26, 50)]
-    out = merge_fragments(_tracks(a + b), TrackConfig(), CENTRE)
+    out = merge_fragments(_tracks(a + b), TrackConfig(fill_max_gap=0), CENTRE)  # any gap filled
     assert set(out["track_id"]) == {1}
     assert sorted(out["frame"].tolist()) == list(range(50))
     mid = out[(out["frame"] >= 20) & (out["frame"] < 26)]
     assert np.allclose(mid["theta"], 1.0 + 0.02 * mid["frame"], atol=1e-9)  # interpolated on the path
+
+
+def test_merge_over_a_gap_longer_than_fill_max_gap_leaves_it_empty():
+    a = [(f, 1, 1.0 + 0.02 * f, 250.0) for f in range(0, 20)]
+    b = [(f, 7, 1.0 + 0.02 * f, 250.0) for f in range(26, 50)]  # 6 missing frames
+    out = merge_fragments(_tracks(a + b), TrackConfig(fill_max_gap=5), CENTRE)
+    assert set(out["track_id"]) == {1}                          # still one person
+    assert sorted(out["frame"].tolist()) == list(range(20)) + list(range(26, 50))
+    out = merge_fragments(_tracks(a + b), TrackConfig(fill_max_gap=6), CENTRE)
+    assert sorted(out["frame"].tolist()) == list(range(50))
 
 
 @pytest.mark.parametrize("case", ["far", "against_motion", "too_late"])

@@ -101,7 +101,7 @@ def test_birth_needs_k_detections_and_false_positives_die():
 def test_reidentification_within_window_and_new_id_after(tracker):
     person = (lambda f: ((1.0 + 0.01 * f) % (2 * math.pi), 300.0))
     frames = range(100)
-    cfg = TrackConfig(tracker=tracker, death_m=3, reid_window=20)
+    cfg = TrackConfig(tracker=tracker, death_m=3, reid_window=20, fill_max_gap=0)  # any gap filled
     short_gap = {(0, f) for f in range(30, 45)}      # 15 missed frames < death_m + reid_window
     tr = track_sequence(make_dets([person], frames, gaps=short_gap), cfg, CENTRE, frames=frames)
     ids, covered = ids_of_person(tr, person, frames)
@@ -112,6 +112,21 @@ def test_reidentification_within_window_and_new_id_after(tracker):
     ids, covered = ids_of_person(tr, person, frames)
     assert ids == {1, 2} and covered == 70
     assert not np.any((tr["frame"] >= 30) & (tr["frame"] < 60))
+
+
+@pytest.mark.parametrize("tracker", TRACKERS)
+def test_long_gaps_keep_the_id_but_are_not_filled(tracker):
+    # fill_max_gap: a gap of 15 missed frames keeps the track's id, but only gaps of at most 10 are interpolated
+    person = (lambda f: ((1.0 + 0.01 * f) % (2 * math.pi), 300.0))
+    frames = range(100)
+    cfg = TrackConfig(tracker=tracker, death_m=3, reid_window=20, fill_max_gap=10)
+    gaps = {(0, f) for f in range(30, 45)} | {(0, f) for f in range(70, 78)}  # 15 and 8 missed frames
+    tr = track_sequence(make_dets([person], frames, gaps=gaps), cfg, CENTRE, frames=frames)
+    ids, covered = ids_of_person(tr, person, frames)
+    assert ids == {1}
+    assert not np.any((tr["frame"] >= 30) & (tr["frame"] < 45))   # the long gap stays empty
+    assert np.all(np.isin(np.arange(70, 78), tr["frame"]))          # the short one is filled
+    assert covered == 100 - 15
 
 
 def test_online_coasting_without_gap_filling():
