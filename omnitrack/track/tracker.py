@@ -158,7 +158,7 @@ class _Manager:
     # --- identity signatures ------------------------------------------------------------------------------------
     def _frame_signatures(self, frame: int, boxes: np.ndarray) -> None:
         self._sig = self._isolated = None
-        if self.identity is None or not len(boxes) or self.cfg.identity_weight <= 0:
+        if self.identity is None or not len(boxes):  # (the offline tests use the signatures even at weight 0)
             return
         sig = self.identity.detections(frame, boxes)
         if sig is None:

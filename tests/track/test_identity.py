@@ -211,3 +211,18 @@ def test_fragments_of_different_people_are_not_merged(same_colour):
         assert ids["identity"][0] == ids["identity"][1]       # a look-alike is still merged (motion decides)
     else:
         assert ids["identity"][0] != ids["identity"][1]       # a different look keeps its own id
+
+
+def test_offline_signatures_work_with_the_online_term_off():
+    # identity_weight 0 turns the association term off, not the signatures the offline crossing test reads
+    a, b = _meet_and_turn_back()
+    frames = range(60)
+    det = make_dets([a, b], frames, rng=np.random.default_rng(0), jitter=0.01)
+    imgs = _frames_with_people([a, b], [(0, 0, 230), (230, 120, 0)], frames)
+    ident = DetectionSignatures(imgs.get, CENTRE, SIZE)
+    track_sequence(det, TrackConfig(identity_weight=0.0), CENTRE, frames=frames, identity=ident)
+    assert ident.n_frames == 60
+    rows = np.zeros(1, dtype=[("frame", int), ("theta", float), ("dtheta", float), ("r_in", float),
+                              ("r_out", float)])
+    rows[0] = (10, *_box(*a(10))[0])
+    assert ident.rows(rows).any()
