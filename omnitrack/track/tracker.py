@@ -129,7 +129,8 @@ class _Manager:
         if len(free):
             conf = [t for t in self.tracks if t.status == CONFIRMED]
             if conf:
-                cc = self.cost(conf, boxes[free])
+                # a detection that looks like somebody else (identity gate) is no duplicate of the track
+                cc = self.cost(conf, boxes[free]) + self._identity_cost(conf, free, gate_only=True)
                 dup = np.any(np.isfinite(cc) & (cc < cfg.birth_suppress), axis=0)
                 free = free[~dup]
             for j in free:
@@ -171,10 +172,10 @@ class _Manager:
         np.fill_diagonal(d, np.inf)
         self._isolated = d.min(axis=1) >= self.cfg.identity_isolation if len(boxes) > 1 else np.ones(1, bool)
 
-    def _identity_cost(self, tracks, di) -> np.ndarray | float:
+    def _identity_cost(self, tracks, di, gate_only: bool = False) -> np.ndarray | float:
         """(T, M) identity term of the association cost: ``identity_weight`` × the Hellinger distance between the
         track's template and the detection's signature (a neutral 0.3 where either is missing); ``inf`` (gated
-        out) where the distance exceeds ``identity_gate``."""
+        out) where the distance exceeds ``identity_gate``. ``gate_only``: 0 instead of the weighted distance."""
         w = self.cfg.identity_weight
         if self._sig is None or w <= 0:
             return 0.0
@@ -187,7 +188,7 @@ class _Manager:
                 out[k] = hellinger(t.ident[None], sig)[0]
         out = np.where(np.isfinite(out), out, 0.3)
         # a detection that looks like somebody else is no continuation of the track, however close
-        return np.where(out > self.cfg.identity_gate, np.inf, w * out)
+        return np.where(out > self.cfg.identity_gate, np.inf, 0.0 if gate_only else w * out)
 
     def _update_identity(self, t: Track, det_index) -> None:
         if self._sig is None or det_index is None:

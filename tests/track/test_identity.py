@@ -226,3 +226,23 @@ def test_offline_signatures_work_with_the_online_term_off():
                               ("r_out", float)])
     rows[0] = (10, *_box(*a(10))[0])
     assert ident.rows(rows).any()
+
+
+def test_someone_else_next_to_a_track_is_born_at_once():
+    # b appears the frame after a leaves, just where a would be: the identity gate keeps b off a's track, and b's
+    # detections are not taken for duplicates of a's (still confirmed, coasting) track either, so b is tracked from
+    # its first frames rather than after a's track has died
+    def a(f):
+        return (1.0 + 0.01 * f, 300.0) if f < 30 else None
+
+    def b(f):
+        return (1.0 + 0.01 * f, 300.0) if f >= 31 else None
+
+    frames = range(64)
+    det = make_dets([a, b], frames, rng=np.random.default_rng(4), jitter=0.005)
+    imgs = _frames_with_people([a, b], [(0, 0, 230), (230, 120, 0)], frames)
+    tr = track_sequence(det, TrackConfig(), CENTRE, frames=frames, identity=DetectionSignatures(imgs.get, CENTRE, SIZE))
+    ia, ca = ids_of_person(tr, a, frames, tol=15)
+    ib, cb = ids_of_person(tr, b, frames, tol=15)
+    assert len(ia) == 1 and len(ib) == 1 and ia != ib
+    assert ca >= 29 and cb >= 32  # b: 33 frames
