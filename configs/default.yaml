@@ -177,7 +177,7 @@ track:
   cross_max_len: 8  # longer close intervals are left alone (extrapolation too uncertain)
   cross_margin: 0.5  # swap only when the swapped links are cheaper by this (person sizes)
   identity_weight: 3.0  # association cost per unit colour-signature distance (frames read); 0 = off
-  identity_gate: 0.7  # a detection further than this from a track's template is not associated
+  identity_gate: 0.5  # a detection further than this from a track's template is not associated
   identity_rate: 0.1  # EMA weight of a new isolated detection's signature in the track's template
   identity_isolation: 1.0  # detections closer than this (person sizes) to another leave templates alone
   cross_identity: 2.0  # signature weight in the crossing test (person sizes per unit); 0 = motion only

@@ -98,7 +98,7 @@ class TrackConfig:
     cross_max_len: int = 8               # longer close intervals are left alone (extrapolation too uncertain)
     cross_margin: float = 0.5            # swap only when the swapped links are cheaper by this (person sizes)
     identity_weight: float = 3.0         # association cost per unit colour-signature distance (frames read); 0 = off
-    identity_gate: float = 0.7           # a detection further than this from a track's template is not associated
+    identity_gate: float = 0.5           # a detection further than this from a track's template is not associated
     identity_rate: float = 0.1           # EMA weight of a new isolated detection's signature in the track's template
     identity_isolation: float = 1.0      # detections closer than this (person sizes) to another leave templates alone
     cross_identity: float = 2.0          # signature weight in the crossing test (person sizes per unit); 0 = motion only

@@ -175,7 +175,8 @@ class _Manager:
     def _identity_cost(self, tracks, di, gate_only: bool = False) -> np.ndarray | float:
         """(T, M) identity term of the association cost: ``identity_weight`` × the Hellinger distance between the
         track's template and the detection's signature (a neutral 0.3 where either is missing); ``inf`` (gated
-        out) where the distance exceeds ``identity_gate``. ``gate_only``: 0 instead of the weighted distance."""
+        out) where the distance exceeds ``identity_gate`` and the detection is isolated (``identity_isolation``).
+        ``gate_only``: 0 instead of the weighted distance."""
         w = self.cfg.identity_weight
         if self._sig is None or w <= 0:
             return 0.0
@@ -187,8 +188,10 @@ class _Manager:
             if t.ident is not None:
                 out[k] = hellinger(t.ident[None], sig)[0]
         out = np.where(np.isfinite(out), out, 0.3)
-        # a detection that looks like somebody else is no continuation of the track, however close
-        return np.where(out > self.cfg.identity_gate, np.inf, 0.0 if gate_only else w * out)
+        # a detection that looks like somebody else is no continuation of the track, however close; not applied to
+        # a detection with another one nearby (two people close together: its box mixes their pixels)
+        gated = (out > self.cfg.identity_gate) & self._isolated[np.asarray(di, dtype=int)][None, :]
+        return np.where(gated, np.inf, 0.0 if gate_only else w * out)
 
     def _update_identity(self, t: Track, det_index) -> None:
         if self._sig is None or det_index is None:
