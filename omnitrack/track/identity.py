@@ -27,19 +27,33 @@ import math
 
 import numpy as np
 
-from ..geometry import TWO_PI, angle_diff
+from ..geometry import TWO_PI, angle_diff, polar_to_aabb
 
 HUE_BINS, SAT_BINS, VAL_BINS, GRAY_BINS = 8, 3, 8, 16
 CHROMA_MIN = 40  # S and V (of 255) a pixel needs for its hue to count
 
 
+def frame_kind(image) -> tuple[bool, bool]:
+    """(gray, unit) of a frame: ``gray`` unless it has three channels that differ (a thermal frame stored as BGR has
+    equal ones); ``unit`` for a float gray frame in 0–1 (maximum at most 1.5) rather than 0–255."""
+    img = np.asarray(image)
+    gray = not (img.ndim == 3 and img.shape[2] >= 3)
+    if not gray:
+        step = max(1, img.shape[0] // 64)
+        sm = img[::step, ::step, :3].astype(np.int32)
+        gray = bool(np.all(sm[..., 0] == sm[..., 1]) and np.all(sm[..., 1] == sm[..., 2]))
+    g = img[..., 0] if img.ndim == 3 else img
+    unit = bool(gray and g.dtype != np.uint8 and g.size > 0 and float(np.nanmax(g[::8, ::8])) <= 1.5)
+    return gray, unit
+
+
 def colour_bin_image(image: np.ndarray, gray: bool | None = None, unit: bool | None = None) -> tuple[np.ndarray, int]:
     """(H, W) uint8 bin index of every pixel and the number of bins of one part. ``image``: BGR uint8 (H, W, 3),
-    or a gray image (H, W) of any dtype (float gray is taken as 0–1 when its maximum is at most 1.5, else 0–255).
-    ``gray`` / ``unit`` decide those two tests instead (for a crop of a frame tested whole)."""
+    or a gray image (H, W) of any dtype; ``gray`` / ``unit`` as :func:`frame_kind` gives them (tested on the image
+    itself when not given: pass the whole frame's for a crop of it)."""
     img = np.asarray(image)
-    if gray is None:
-        gray = not (img.ndim == 3 and img.shape[2] >= 3) or _is_gray(img)
+    if gray is None or unit is None:
+        gray, unit = frame_kind(img)
     if not gray:
         import cv2
 
@@ -54,21 +68,11 @@ def colour_bin_image(image: np.ndarray, gray: bool | None = None, unit: bool | N
         vb = np.minimum(v * VAL_BINS // 256, VAL_BINS - 1)
         out = np.where(chroma, hb * SAT_BINS + sb, HUE_BINS * SAT_BINS + vb)
         return out.astype(np.uint8), HUE_BINS * SAT_BINS + VAL_BINS
-    g = img[..., 0] if img.ndim == 3 else img
-    if unit is None:
-        unit = g.dtype != np.uint8 and g.size > 0 and float(np.nanmax(g)) <= 1.5
-    g = g.astype(np.float32)
+    g = (img[..., 0] if img.ndim == 3 else img).astype(np.float32)
     if unit:
         g = g * 255.0
     out = np.clip(g * (GRAY_BINS / 256.0), 0, GRAY_BINS - 1).astype(np.uint8)
     return out, GRAY_BINS
-
-
-def _is_gray(img: np.ndarray) -> bool:
-    """A 3-channel image whose channels are equal (a thermal frame stored as BGR)."""
-    step = max(1, img.shape[0] // 64)
-    s = img[::step, ::step, :3].astype(np.int32)
-    return bool(np.all(s[..., 0] == s[..., 1]) and np.all(s[..., 1] == s[..., 2]))
 
 
 class FrameSignatures:
@@ -79,11 +83,6 @@ class FrameSignatures:
         self.centre = (float(centre[0]), float(centre[1]))
         self.w, self.h = int(image_size[0]), int(image_size[1])
         self.margin = float(margin)
-        ys, xs = np.mgrid[0:self.h, 0:self.w]
-        dx = xs - self.centre[0]
-        dy = ys - self.centre[1]
-        self.r = np.hypot(dx, dy).astype(np.float32)
-        self.theta = np.mod(np.arctan2(dy, dx), TWO_PI).astype(np.float32)
 
     def of(self, image, boxes) -> np.ndarray:
         """(M, D) signatures (rows of zeros where a box holds no pixel) of polar boxes ``boxes`` (M, 4)."""
@@ -91,24 +90,26 @@ class FrameSignatures:
         img = np.asarray(image)
         if img.shape[:2] != (self.h, self.w):
             raise ValueError(f"frame is {img.shape[1]}x{img.shape[0]}, signatures were set up for {self.w}x{self.h}")
-        # the frame's kind is decided once; each box bins only its own bounding rectangle
-        gray = not (img.ndim == 3 and img.shape[2] >= 3) or _is_gray(img)
-        g = img[..., 0] if img.ndim == 3 else img
-        unit = bool(gray and g.dtype != np.uint8 and float(np.nanmax(g[::8, ::8])) <= 1.5)
+        gray, unit = frame_kind(img)  # decided on the whole frame; each box bins only its own bounding rectangle
         nb = GRAY_BINS if gray else HUE_BINS * SAT_BINS + VAL_BINS
         out = np.zeros((len(b), 2 * nb), np.float32)
         m = self.margin
+        cx, cy = self.centre
         for k, (th, dth, r0, r1) in enumerate(b):
             if not np.all(np.isfinite((th, dth, r0, r1))) or r1 <= r0:
                 continue
             half = 0.5 * min(float(dth), TWO_PI) * (1.0 - 2.0 * m)
             length = r1 - r0
             ri, ro = r0 + m * length, r1 - m * length
-            x0, x1, y0, y1 = self._rect(th, half, ri, ro)
+            left, top, bw, bh = polar_to_aabb((th, 2.0 * half, ri, ro), self.centre)[0]
+            x0, y0 = max(0, int(math.floor(left))), max(0, int(math.floor(top)))
+            x1, y1 = min(self.w, int(math.ceil(left + bw)) + 1), min(self.h, int(math.ceil(top + bh)) + 1)
             if x1 <= x0 or y1 <= y0:
                 continue
-            rr = self.r[y0:y1, x0:x1]
-            inside = (rr >= ri) & (rr <= ro) & (np.abs(angle_diff(self.theta[y0:y1, x0:x1], th)) <= half)
+            dy, dx = np.mgrid[y0:y1, x0:x1]
+            dx, dy = dx - cx, dy - cy
+            rr = np.hypot(dx, dy)
+            inside = (rr >= ri) & (rr <= ro) & (np.abs(angle_diff(np.arctan2(dy, dx), th)) <= half)
             if not inside.any():
                 continue
             part = (rr[inside] > 0.5 * (ri + ro)).astype(np.int64)
@@ -116,25 +117,6 @@ class FrameSignatures:
             h = np.bincount(bins[inside].astype(np.int64) + nb * part, minlength=2 * nb)
             out[k] = np.sqrt(h / h.sum())
         return out
-
-    def _rect(self, th, half, ri, ro):
-        """Integer pixel bounds [x0, x1) × [y0, y1) of the annular sector (clipped to the image)."""
-        if half >= math.pi - 1e-9:
-            xs = np.array([-ro, ro])
-            ys = np.array([-ro, ro])
-        else:
-            a = np.linspace(th - half, th + half, 9)
-            # the extreme directions (multiples of π/2) inside the sector
-            q = np.arange(math.ceil((th - half) / (math.pi / 2)), math.floor((th + half) / (math.pi / 2)) + 1) \
-                * (math.pi / 2)
-            a = np.concatenate([a, q])
-            xs = np.concatenate([ri * np.cos(a), ro * np.cos(a)])
-            ys = np.concatenate([ri * np.sin(a), ro * np.sin(a)])
-        x0 = max(0, int(math.floor(self.centre[0] + xs.min())))
-        x1 = min(self.w, int(math.ceil(self.centre[0] + xs.max())) + 1)
-        y0 = max(0, int(math.floor(self.centre[1] + ys.min())))
-        y1 = min(self.h, int(math.ceil(self.centre[1] + ys.max())) + 1)
-        return x0, x1, y0, y1
 
 
 def hellinger(a, b) -> np.ndarray:
@@ -202,4 +184,4 @@ class DetectionSignatures:
         return d if d is not None else np.zeros((n, 1), np.float32)
 
 
-__all__ = ["DetectionSignatures", "FrameSignatures", "colour_bin_image", "hellinger", "mean_signature"]
+__all__ = ["DetectionSignatures", "FrameSignatures", "colour_bin_image", "frame_kind", "hellinger", "mean_signature"]
