@@ -36,10 +36,19 @@ from ..workspace import header, write_yaml
 PRESETS: dict[str, dict[str, Any]] = {
     # demo: four visible training rooms, because visible people against cluttered rooms are the hard case (one
     # visible room → four: held-out AP50 over 8 test sequences of another seed 0.577 → 0.686; eight rooms of half
-    # the frames gave no more, 0.684)
+    # the frames gave no more, 0.684); and crowded visible training rooms, 6-12 people where the test rooms have 2-5
+    # (a "<split>_people[_<modality>]" key overrides "people"): the visible misses were people with busy
+    # surroundings (median gradient ring-to-inside ratio 1.9 against 3.0 for those found), and a crowd gives the
+    # template more people, more of them beside someone else. Same 8 sequences, features + SVM seeds 0 / 1:
+    # 0.795 / 0.771 → 0.834 / 0.825 with every training room crowded (visible 0.692 / 0.654 → 0.796 / 0.784,
+    # thermal unchanged); make demo's test split, track seed 0: AP50 0.742 → 0.791 but MOTA 0.651 → 0.611, thermal
+    # precision at p ≥ 0.5 0.91 → 0.71 (near-axis false positives beside groups, and crowded calibration frames
+    # inflate the posterior for sparse rooms). With the visible rooms crowded only: the 8 sequences 0.832
+    # (visible 0.776, thermal 0.886), make demo AP50 0.793 and, over track seeds 0-2, MOTA 0.645 → 0.656,
+    # IDF1 0.684 → 0.716, HOTA 0.495 → 0.523. (4-9 people in every room: 0.827 and make demo MOTA 0.600.)
     "demo": {"size": (640,), "frames": 100, "train": ["visible"] * 4 + ["thermal", "thermal-switched"],
              "test": ["visible", "visible", "thermal", "thermal-switched"], "rigs": [("hyperbolic", "ceiling")],
-             "height": (2.9, 2.9), "people": (2, 5), "boards": 0},
+             "height": (2.9, 2.9), "people": (2, 5), "train_people_visible": (6, 12), "boards": 0},
     "visible": {"size": (640,), "frames": 200, "n_train": 6, "n_test": 3, "modality": "visible",
                 "rigs": [("hyperbolic", "ceiling")], "height": (2.5, 3.5), "boards": 0},
     "thermal": {"size": (640,), "frames": 200, "n_train": 6, "n_test": 3, "modality": "thermal",
@@ -95,6 +104,16 @@ def _modality_list(rng, n: int, modality: str, polarity_fraction: float) -> list
     return out
 
 
+def _people_range(p: dict, split: str, modality: str) -> tuple[int, int]:
+    """A preset's people range for one sequence: ``<split>_people_<modality>`` (modality visible or thermal, the
+    switched thermal included), else ``<split>_people``, else ``people``, else the config default."""
+    mod = "thermal" if modality.startswith("thermal") else "visible"
+    for key in (f"{split}_people_{mod}", f"{split}_people", "people"):
+        if key in p:
+            return p[key]
+    return _DEFAULT_PEOPLE
+
+
 def make_specs(cfg, user_camera=None, splits=("train", "test")) -> list[dict[str, Any]]:
     """The sequence specs of a dataset (plain values only), drawn from ``cfg.seed``."""
     p = PRESETS[cfg.preset]
@@ -123,8 +142,8 @@ def make_specs(cfg, user_camera=None, splits=("train", "test")) -> list[dict[str
             size = int(cfg.size or p["size"][_pick(rng, len(p["size"]))])
             hr = p.get("floor_height", (0.6, 1.2)) if mount == "floor" else p["height"]
             height = float(cfg.height_m or round(float(rng.uniform(*hr)), 3))
-            lo, hi = p.get("people", cfg.people) if tuple(cfg.people) == _DEFAULT_PEOPLE else cfg.people
             m = mods[k]
+            lo, hi = _people_range(p, split, m) if tuple(cfg.people) == _DEFAULT_PEOPLE else cfg.people
             spec = {"name": f"{split}_{k:03d}_{m.split('-')[0]}", "split": split,
                     "modality": "thermal" if m.startswith("thermal") else "visible",
                     "switched": m == "thermal-switched",

@@ -189,3 +189,16 @@ def test_rendered_board_corners_sit_on_the_listed_corners(tmp_path):
         assert np.median(np.linalg.norm(d, axis=1)) < 0.25, (v["image"], np.median(np.linalg.norm(d, axis=1)))
         checked += 1
     assert checked >= 2
+
+
+def test_demo_trains_on_crowded_visible_rooms_and_tests_on_its_own_range():
+    """The demo preset's visible training rooms hold 6-12 people, its thermal training rooms and every test room 2-5
+    ("train_people_visible" overrides "people" for the visible train sequences only); a user's synth.people
+    applies to every sequence."""
+    specs = make_specs(SynthConfig(preset="demo", seed=0))
+    train_vis = [s["people"] for s in specs if s["split"] == "train" and s["modality"] == "visible"]
+    others = [s["people"] for s in specs if s["split"] == "test" or s["modality"] == "thermal"]
+    assert len(train_vis) == 4 and all(6 <= n <= 12 for n in train_vis)
+    assert len(others) == 6 and all(2 <= n <= 5 for n in others)
+    user = make_specs(SynthConfig(preset="demo", seed=0, people=(1, 2)))
+    assert all(1 <= s["people"] <= 2 for s in user)
