@@ -45,7 +45,9 @@ PRESETS: dict[str, dict[str, Any]] = {
     # precision at p ≥ 0.5 0.91 → 0.71 (near-axis false positives beside groups, and crowded calibration frames
     # inflate the posterior for sparse rooms). With the visible rooms crowded only: the 8 sequences 0.832
     # (visible 0.776, thermal 0.886), make demo AP50 0.793 and, over track seeds 0-2, MOTA 0.645 → 0.656,
-    # IDF1 0.684 → 0.716, HOTA 0.495 → 0.523. (4-9 people in every room: 0.827 and make demo MOTA 0.600.)
+    # IDF1 0.684 → 0.716, HOTA 0.495 → 0.523. (4-9 people in every room: 0.827 and make demo MOTA 0.600.) On
+    # another training draw (demo seed 5) the visible gain holds but thermal pays: 0.820 → 0.817, visible
+    # 0.735 → 0.780, thermal 0.903 → 0.865 (one template serves both).
     "demo": {"size": (640,), "frames": 100, "train": ["visible"] * 4 + ["thermal", "thermal-switched"],
              "test": ["visible", "visible", "thermal", "thermal-switched"], "rigs": [("hyperbolic", "ceiling")],
              "height": (2.9, 2.9), "people": (2, 5), "train_people_visible": (6, 12), "boards": 0},
