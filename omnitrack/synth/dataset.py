@@ -36,21 +36,21 @@ from ..workspace import header, write_yaml
 PRESETS: dict[str, dict[str, Any]] = {
     # demo: four visible training rooms, because visible people against cluttered rooms are the hard case (one
     # visible room → four: held-out AP50 over 8 test sequences of another seed 0.577 → 0.686; eight rooms of half
-    # the frames gave no more, 0.684); and crowded visible training rooms, 6-12 people where the test rooms have 2-5
-    # (a "<split>_people[_<modality>]" key overrides "people"): the visible misses were people with busy
-    # surroundings (median gradient ring-to-inside ratio 1.9 against 3.0 for those found), and a crowd gives the
-    # template more people, more of them beside someone else. Same 8 sequences, features + SVM seeds 0 / 1:
-    # 0.795 / 0.771 → 0.834 / 0.825 with every training room crowded (visible 0.692 / 0.654 → 0.796 / 0.784,
-    # thermal unchanged); make demo's test split, track seed 0: AP50 0.742 → 0.791 but MOTA 0.651 → 0.611, thermal
-    # precision at p ≥ 0.5 0.91 → 0.71 (near-axis false positives beside groups, and crowded calibration frames
-    # inflate the posterior for sparse rooms). With the visible rooms crowded only: the 8 sequences 0.832
-    # (visible 0.776, thermal 0.886), make demo AP50 0.793 and, over track seeds 0-2, MOTA 0.645 → 0.656,
-    # IDF1 0.684 → 0.716, HOTA 0.495 → 0.523. (4-9 people in every room: 0.827 and make demo MOTA 0.600.) On
-    # another training draw (demo seed 5) the visible gain holds but thermal pays: 0.820 → 0.817, visible
-    # 0.735 → 0.780, thermal 0.903 → 0.865 (one template serves both).
+    # the frames gave no more, 0.684); and crowded training rooms, 6-12 people in the visible ones and 3-7 in the
+    # thermal ones where the test rooms have 2-5 (a "<split>_people[_<modality>]" key overrides "people"): the
+    # visible misses were people with busy surroundings (median gradient ring-to-inside ratio 1.9 against 3.0 for
+    # those found), and a crowd gives the template more people, more of them beside someone else. Held-out AP50 over
+    # the 8 sequences, trained on the demo's seed-0 / seed-5 training draws: 0.795 / 0.820 → 0.830 / 0.845 (visible
+    # 0.692 / 0.735 → 0.755 / 0.804, thermal 0.891 / 0.903 → 0.895 / 0.893); make demo AP50 0.742 → 0.803 and, over
+    # track seeds 0-2, MOTA 0.645 → 0.694, IDF1 0.684 → 0.683, HOTA 0.495 → 0.510. Crowding the visible rooms only:
+    # 0.832 / 0.817 (thermal 0.886 / 0.865: one template serves both, and visible positives then outnumber thermal
+    # ones 5:1), make demo MOTA 0.656, IDF1 0.716. Every room 6-12: 0.834 at seed 0, but make demo's thermal
+    # precision at p ≥ 0.5 fell 0.91 → 0.71 (near-axis false positives beside groups; crowded calibration frames
+    # also inflate the posterior for sparse rooms) and MOTA 0.651 → 0.611.
     "demo": {"size": (640,), "frames": 100, "train": ["visible"] * 4 + ["thermal", "thermal-switched"],
              "test": ["visible", "visible", "thermal", "thermal-switched"], "rigs": [("hyperbolic", "ceiling")],
-             "height": (2.9, 2.9), "people": (2, 5), "train_people_visible": (6, 12), "boards": 0},
+             "height": (2.9, 2.9), "people": (2, 5), "train_people_visible": (6, 12), "train_people_thermal": (3, 7),
+             "boards": 0},
     "visible": {"size": (640,), "frames": 200, "n_train": 6, "n_test": 3, "modality": "visible",
                 "rigs": [("hyperbolic", "ceiling")], "height": (2.5, 3.5), "boards": 0},
     "thermal": {"size": (640,), "frames": 200, "n_train": 6, "n_test": 3, "modality": "thermal",

@@ -191,14 +191,16 @@ def test_rendered_board_corners_sit_on_the_listed_corners(tmp_path):
     assert checked >= 2
 
 
-def test_demo_trains_on_crowded_visible_rooms_and_tests_on_its_own_range():
-    """The demo preset's visible training rooms hold 6-12 people, its thermal training rooms and every test room 2-5
-    ("train_people_visible" overrides "people" for the visible train sequences only); a user's synth.people
-    applies to every sequence."""
+def test_demo_trains_on_crowded_rooms_and_tests_on_its_own_range():
+    """The demo preset's visible training rooms hold 6-12 people, its thermal training rooms 3-7 and every test room
+    2-5 ("train_people_<modality>" overrides "people" for the train split only); a user's synth.people applies to
+    every sequence."""
     specs = make_specs(SynthConfig(preset="demo", seed=0))
     train_vis = [s["people"] for s in specs if s["split"] == "train" and s["modality"] == "visible"]
-    others = [s["people"] for s in specs if s["split"] == "test" or s["modality"] == "thermal"]
+    train_th = [s["people"] for s in specs if s["split"] == "train" and s["modality"] == "thermal"]
+    test = [s["people"] for s in specs if s["split"] == "test"]
     assert len(train_vis) == 4 and all(6 <= n <= 12 for n in train_vis)
-    assert len(others) == 6 and all(2 <= n <= 5 for n in others)
+    assert len(train_th) == 2 and all(3 <= n <= 7 for n in train_th)
+    assert len(test) == 4 and all(2 <= n <= 5 for n in test)
     user = make_specs(SynthConfig(preset="demo", seed=0, people=(1, 2)))
     assert all(1 <= s["people"] <= 2 for s in user)
