@@ -286,6 +286,39 @@ def test_own_corners_match_ocamcalib_on_fisheye1_view5(shared_data):
     assert np.max(dist) < 0.2
 
 
+def test_rim_reads_a_folder_of_videos(tmp_path):
+    """The nightly layout: ``calibrate --model annulus videos/`` on a folder holding only videos reads frames spread
+    over all of them (the mean of both clips here), finds the rim, and a folder with neither images nor videos is
+    a one-line input error naming both kinds."""
+    import cv2
+
+    from omnitrack.errors import InputDataError
+
+    h, w = 360, 480
+    yy, xx = np.mgrid[0:h, 0:w]
+    r = np.hypot(xx - 241.2, yy - 178.6)
+    base = np.where(r < 150.0, 160.0, 12.0) - np.where(r < 30.0, 140.0, 0.0)
+    folder = tmp_path / "videos"
+    folder.mkdir()
+    for n, level in (("a.avi", 0.0), ("b.avi", 40.0)):  # the second clip 40 grey levels brighter inside the rim
+        vw = cv2.VideoWriter(str(folder / n), cv2.VideoWriter_fourcc(*"MJPG"), 10, (w, h))
+        assert vw.isOpened()
+        img = np.clip(base + np.where(r < 150.0, level, 0.0), 0, 255).astype(np.uint8)
+        for _ in range(4):
+            vw.write(cv2.cvtColor(img, cv2.COLOR_GRAY2BGR))
+        vw.release()
+    mean = rim.mean_frame(folder)
+    assert mean.shape == (h, w)
+    assert abs(float(np.median(mean[(r > 40) & (r < 140)])) - 180.0) < 3.0  # halfway between the two clips
+    det = rim.detect_rim(mean)
+    assert math.hypot(det["centre"][0] - 241.2, det["centre"][1] - 178.6) < 1.0
+    assert abs(det["r_max"] - 150.0) < 1.5
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(InputDataError, match="no images .* or videos"):
+        rim.mean_frame(empty)
+
+
 def test_rim_prefers_texture_boundary_over_outer_housing_edge():
     """A textured mirror disc (r = 210) inside a flat dark housing whose outer edge (r = 300) meets a bright
     surround: the stronger, outer housing edge must not be taken for the rim."""

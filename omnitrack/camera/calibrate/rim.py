@@ -73,10 +73,39 @@ BLANK_SUB = 4  # px, subsampling of the frame for the outside statistics
 BLANK_MIN_SAMPLES = 100  # fewer outside (or step band) samples: the outside cannot be judged
 
 
-def mean_frame(path) -> np.ndarray:
-    """Grey temporal mean (float32) of a video, an image, or a folder of images."""
+def _video_frames(path: Path, limit: int) -> list:
+    """Up to ``limit`` grey frames (float32) spread evenly over one video."""
     import cv2
 
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise InputDataError(f"{path}: cannot open as a video or image; give frames, an image or a video")
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+    idx = set(np.linspace(0, max(n - 1, 0), min(limit, max(n, 1))).astype(int).tolist()) if n > 0 else None
+    frames = []
+    i = 0
+    while True:
+        ok, fr = cap.read()
+        if not ok:
+            break
+        if idx is None or i in idx:
+            g = fr if fr.ndim == 2 else cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY)
+            frames.append(g.astype(np.float32))
+        i += 1
+        if len(frames) >= limit:
+            break
+    cap.release()
+    if not frames:
+        raise InputDataError(f"{path}: the video has no readable frames")
+    return frames
+
+
+def mean_frame(path) -> np.ndarray:
+    """Grey temporal mean (float32) of a video, an image, a folder of images, or a folder of videos of one camera
+    (the nightly layout: frames spread over its videos; a folder with both reads its images)."""
+    import cv2
+
+    from ...io.frames import VIDEO_EXTS
     from .corners import IMAGE_EXTS, list_images
 
     path = Path(path)
@@ -84,37 +113,28 @@ def mean_frame(path) -> np.ndarray:
     if path.is_dir():
         files = list_images(path)
         if not files:
-            raise InputDataError(f"{path}: no images ({', '.join(IMAGE_EXTS)}) in the folder; give frames or a video")
-        step = max(1, len(files) // MAX_FRAMES)
-        for p in files[::step][:MAX_FRAMES]:
-            img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise InputDataError(f"{p}: cannot read the image; remove or convert it")
-            frames.append(img.astype(np.float32))
+            videos = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in VIDEO_EXTS)
+            if not videos:
+                raise InputDataError(f"{path}: no images ({', '.join(IMAGE_EXTS)}) or videos "
+                                     f"({', '.join(VIDEO_EXTS)}) in the folder; give frames or a video")
+            videos = videos[:: max(1, len(videos) // MAX_FRAMES)][:MAX_FRAMES]
+            per = max(1, MAX_FRAMES // len(videos))
+            for v in videos:
+                frames.extend(_video_frames(v, per))
+        else:
+            step = max(1, len(files) // MAX_FRAMES)
+            for p in files[::step][:MAX_FRAMES]:
+                img = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+                if img is None:
+                    raise InputDataError(f"{p}: cannot read the image; remove or convert it")
+                frames.append(img.astype(np.float32))
     elif path.suffix.lower() in IMAGE_EXTS:
         img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise InputDataError(f"{path}: cannot read the image")
         frames.append(img.astype(np.float32))
     else:
-        cap = cv2.VideoCapture(str(path))
-        if not cap.isOpened():
-            raise InputDataError(f"{path}: cannot open as a video or image; give frames, an image or a video")
-        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-        idx = set(np.linspace(0, max(n - 1, 0), min(MAX_FRAMES, max(n, 1))).astype(int).tolist()) if n > 0 else None
-        i = 0
-        while True:
-            ok, fr = cap.read()
-            if not ok:
-                break
-            if idx is None or i in idx:
-                frames.append(cv2.cvtColor(fr, cv2.COLOR_BGR2GRAY).astype(np.float32))
-            i += 1
-            if idx is None and len(frames) >= MAX_FRAMES:
-                break
-        cap.release()
-        if not frames:
-            raise InputDataError(f"{path}: the video has no readable frames")
+        frames = _video_frames(path, MAX_FRAMES)
     shapes = {f.shape for f in frames}
     if len(shapes) > 1:
         raise InputDataError(f"{path}: frames of different sizes {sorted(shapes)}; give frames of one camera")
