@@ -999,6 +999,169 @@ def _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, 
 
 
 @nb.njit(cache=True, nogil=True, fastmath=True)
+def _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN, sel):
+    """:func:`_row_cells` for the cell rows ``uu`` with ``sel[uu]`` only (each boundary read at most once)."""
+    have = -1  # the reading-order boundary whose band BB[have % 2] holds
+    for u in range(ncr):
+        uu = ncr - 1 - u if flip_r else u
+        if not sel[uu]:
+            continue
+        prev = BB[u % 2]
+        cur = BB[(u + 1) % 2]
+        if have != u:
+            z = bnd[u]
+            for m in range(ncols + 1):
+                e = edges[m]
+                for c in range(k):
+                    prev[c, m] = S[z, e, c]
+        z = bnd[u + 1]
+        for m in range(ncols + 1):
+            e = edges[m]
+            for c in range(k):
+                cur[c, m] = S[z, e, c]
+        have = u + 1
+        nrm = CN[uu]
+        for m in range(ncols):
+            nrm[m] = 0.0
+        for c in range(k):
+            cc = cur[c]
+            pc = prev[c]
+            row = CT[uu, k - 1 - c if refl else c]
+            for m in range(ncols):  # prev is not overwritten: the next selected cell row may need cur as its prev
+                v = np.float32((cc[m + 1] - pc[m + 1]) - (cc[m] - pc[m]))
+                row[m] = v
+                nrm[m] += v * v
+        for i in range(block + span):
+            mm = i % ncols
+            for c in range(k):
+                CT[uu, c, ncols + i] = CT[uu, c, mm]
+            nrm[ncols + i] = nrm[mm]
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
+def _cascade_row(S, edges, bnd, ncols, ncr, k, block, bstride, span, flip_r, refl, BB, CT, CN, need1, Wr, order_br,
+                 n1, nbr, nba, blen, hys, cl, eps2, sc, q, R, b, t1, starts, out, cmark, bmark, pos):
+    """One scan row with the cascade, scores into ``out`` (−inf for a window rejected at stage 1): the cells of
+    the stage-1 block rows and their blocks at every column (:func:`_row_cells_sel`, :func:`_block_row_values`,
+    :func:`_accumulate_block_row`); then, for the windows that pass ``t1``, the other cell rows only at the cell
+    columns those windows cover and the other block rows only at their block columns, gathered into one compact
+    matrix per block row (one matrix product each). Columns are extended (``ncols + i`` is column ``i`` again),
+    so a window across θ = 0 needs no modulo. The same arithmetic as the full row, so the same scores up to
+    float32 rounding."""
+    nw = starts.shape[0]
+    _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN, need1)
+    for m in range(ncols):
+        R[m] = 0.0
+    T = np.empty((blen, ncols), np.float32)
+    D = np.empty((nba, ncols), np.float32)
+    for pi in range(n1):
+        br = order_br[pi]
+        _block_row_values(CT, CN, br * bstride, ncols, block, k, hys, cl, eps2, sc, q, T)
+        _accumulate_block_row(Wr[br], T, D, q, hys, ncols, nba, bstride, R)
+    nx = ncols + span + block - 1
+    for x in range(nx):
+        bmark[x] = False
+        cmark[x] = False
+    npass = 0
+    pass_ = np.zeros(nw, np.bool_)
+    for n in range(nw):
+        m0 = starts[n]
+        if R[m0] + b >= t1:
+            pass_[n] = True
+            npass += 1
+            for m in range(m0, m0 + span):
+                bmark[m] = True
+            for x in range(m0, m0 + span + block - 1):
+                cmark[x] = True
+    if npass == 0:
+        for n in range(nw):
+            out[n] = -np.inf
+        return
+    ncx = 0
+    for x in range(nx):
+        if cmark[x]:
+            ncx += 1
+    cidx = np.empty(ncx, np.int64)
+    ncx = 0
+    for x in range(nx):
+        if cmark[x]:
+            cidx[ncx] = x
+            ncx += 1
+    # the other cell rows at the marked cell columns (extended column x is cell x mod ncols)
+    for u in range(ncr):
+        uu = ncr - 1 - u if flip_r else u
+        if need1[uu]:
+            continue
+        z0 = bnd[u]
+        z1 = bnd[u + 1]
+        for xi in range(ncx):
+            x = cidx[xi]
+            mc = x % ncols
+            e0 = edges[mc]
+            e1 = edges[mc + 1]
+            nrm = np.float32(0.0)
+            for c in range(k):
+                v = np.float32((S[z1, e1, c] - S[z0, e1, c]) - (S[z1, e0, c] - S[z0, e0, c]))
+                CT[uu, k - 1 - c if refl else c, x] = v
+                nrm += v * v
+            CN[uu, x] = nrm
+    nn = 0
+    for m in range(nx):
+        if bmark[m]:
+            pos[m] = nn
+            nn += 1
+    idx = np.empty(nn, np.int64)
+    for m in range(nx):
+        if bmark[m]:
+            idx[pos[m]] = m
+    Tc = np.empty((blen, nn), np.float32)
+    Dc = np.empty((nba, nn), np.float32)
+    for pi in range(n1, nbr):
+        br = order_br[pi]
+        u0 = br * bstride
+        for t in range(nn):
+            sc[t] = 0.0
+        for du in range(block):
+            nrm = CN[u0 + du]
+            for dv in range(block):
+                for t in range(nn):
+                    sc[t] += nrm[idx[t] + dv]
+        for t in range(nn):
+            sc[t] = np.float32(1.0) / np.sqrt(sc[t] + eps2)
+            q[t] = 0.0
+        j = 0
+        for du in range(block):
+            for dv in range(block):
+                for c in range(k):
+                    src = CT[u0 + du, c]
+                    dst = Tc[j]
+                    if hys:
+                        for t in range(nn):
+                            v = min(src[idx[t] + dv] * sc[t], cl)
+                            q[t] += v * v
+                            dst[t] = v
+                    else:
+                        for t in range(nn):
+                            dst[t] = src[idx[t] + dv] * sc[t]
+                    j += 1
+        if hys:
+            for t in range(nn):
+                q[t] = np.float32(1.0) / np.sqrt(q[t] + eps2)
+        np.dot(Wr[br], Tc, Dc)
+        for n in range(nw):
+            if not pass_[n]:
+                continue
+            m0 = starts[n]
+            acc = np.float32(0.0)
+            for ba in range(nba):
+                t = pos[m0 + ba * bstride]
+                acc += Dc[ba, t] * q[t] if hys else Dc[ba, t]
+            R[m0] += acc
+    for n in range(nw):
+        out[n] = R[starts[n]] + b if pass_[n] else -np.inf
+
+
+@nb.njit(cache=True, nogil=True, fastmath=True)
 def _block_row_values(CT, CN, u0, ncols, block, k, hys, cl, eps2, sc, q, T):
     """The normalised blocks of one block row (cell rows ``u0 … u0 + block − 1``) at every block column ``m <
     ncols``, one row of ``T`` per block dimension ``j = (du·block + dv)·k + c`` (the weights' order): L2-scaled,
@@ -1067,11 +1230,13 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     window's score is a sum of shifted rows of it (:func:`_accumulate_block_row`). So the work is per column,
     not per window: the window at every start column is scored, and ``out`` takes those at ``starts``.
 
-    Cascade (``stage1`` not empty): the stage-1 block rows are summed first and a window whose partial score + b
-    is below ``t1`` scores −inf, as in :func:`scan_row`; a row's other block rows are skipped when none of its
-    windows passes. (Here the cascade saves little work: scoring only the survivors would need gathered reads
-    that do not vectorise and cost more than the full row — measured 16.1 against 11.9 ms per frame.) Rows are
-    visited in order of their inner ring."""
+    Cascade (``stage1`` not empty): the stage-1 block rows are summed first at every column and a window whose
+    partial score + b is below ``t1`` scores −inf, as in :func:`scan_row`. The other cell rows and block rows are
+    then formed only at the columns the surviving windows cover, packed into one compact matrix per block row
+    (:func:`_cascade_row`), so the matrix products stay contiguous; a row with no survivor stops after stage 1.
+    (About a quarter of the demo model's windows pass stage 1 and they cover ≈ 45 % of the block columns; this
+    layout took the fused call from ≈ 21.6 to ≈ 15.4 ms per colour 640² frame in one A/B run, identical pass
+    sets, scores equal to 3e-6.) Rows are visited in order of their inner ring."""
     k = S.shape[2]
     na = S.shape[1] - 1
     nr = S.shape[0] - 1
@@ -1111,6 +1276,13 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     eps2 = np.float32(eps * eps)
     cl = np.float32(clip)
     hys = clip < 1.0
+    need1 = np.zeros(ncr, np.bool_)  # the cell rows of the stage-1 block rows
+    for t in range(stage1.shape[0]):
+        for du in range(block):
+            need1[stage1[t] * bstride + du] = True
+    cmark = np.zeros(ext, np.bool_)
+    bmark = np.zeros(ext, np.bool_)
+    pos = np.empty(ext, np.int64)
     order = np.argsort(rows[:, 0], kind="mergesort")
     for ri in range(rows.shape[0]):
         r = order[ri]
@@ -1126,6 +1298,11 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
             edges[m] = (2 * m * na + ncols) // (2 * ncols)
         for u in range(ncr + 1):
             bnd[u] = min(max(i0 + int(math.floor(u * (i1 - i0) / ncr + 0.5)), 0), nr)
+        if cascade and n1 < nbr:  # stage 1 on every column, the other block rows on the survivors' columns only
+            _cascade_row(S, edges, bnd, ncols, ncr, k, block, bstride, span, flip_r, refl, BB, CT, CN, need1, Wr,
+                         order_br, n1, nbr, nba, blen, hys, cl, eps2, sc, q, R, b, t1, starts[o0:o0 + nw],
+                         out[o0:o0 + nw], cmark, bmark, pos)
+            continue
         _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN)
         for m in range(ncols):
             R[m] = 0.0
