@@ -87,6 +87,8 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
   view_blend: false  # RAM descriptors: two templates, a person seen from above and one seen from the side, blended by each box's aspect (omnitrack.detect.svm); twice the weights. For a model of one rig: the demo recipe's held-out AP50 (8 sequences) 0.795 → 0.819; off by default because a model of many rigs generalises worse with it (make model's recipe: its held-out rigs 0.675 → 0.684, but the demo rig 0.805 → 0.733 and the real exhibition frame 0.146 → 0.079), and make demo's tracking, mean of track seeds 0–2: AP50 0.742 → 0.751, MOTA 0.580 → 0.610, IDF1 0.604 → 0.566 (IDF1 spans 0.52–0.69 over those seeds)
   platt_holdout: 0.2  # fraction of samples held out to fit the first (window-sample) Platt sigmoid
   calibration_frames: 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
+  contour: true  # learn the spatial-contour GMM stage (thesis §7; omnitrack.detect.contour) that re-scores the detections: contour fragments matched by oriented chamfer matching, per fragment person/background GMMs, combined with the SVM score on held-out frames; kept only when it ranks the held-out detections better
+  contour_frames: 48  # training frames the contour fragments and GMMs are fitted on
   seed: 0  # seed of every random draw of this stage
 
 detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.
@@ -104,6 +106,7 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   refine_iou: 0.0  # kept boxes become the score-weighted mean of candidates with IoU >= this; 0 = off
   width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
   shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
+  contour: true  # re-score the detections with the model's contour stage (train_svm.contour) when it has one: the posterior becomes the held-out logistic combination of the SVM score and the contour fragments' GMM likelihood ratio
   cascade: true  # the model's stage-1 rejection rule, when it carries one (a second decision rule, not only a speed-up: off, the demo recipe's held-out AP50 falls 0.795 → 0.686)
   floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last (0.003 alone: held-out demo-rig AP50 0.673 → 0.715 but MOTA 0.535 → 0.517, IDF1 0.659 → 0.629; why the extra candidates cost tracking is not yet understood)
   contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)

@@ -19,6 +19,7 @@ import os
 import tempfile
 import threading
 import time
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator, Mapping
@@ -219,7 +220,7 @@ def load_npz(path: str | os.PathLike, fmt: str) -> tuple[dict[str, Any], dict[st
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (ValueError, OSError, EOFError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # a truncated file is a BadZipFile
         raise ArtefactError(f"{path}: not a readable NPZ artefact ({exc})") from None
     if "__meta__" not in arrays:
         raise ArtefactError(f"{path}: no __meta__ header; not an omnitrack artefact")

@@ -69,6 +69,15 @@ def test_npz_with_pickled_object_is_refused(tmp_path):
         W.load_npz(p, "omnitrack-svm")
 
 
+def test_truncated_npz_is_an_artefact_error_not_a_traceback(tmp_path):
+    p = W.save_npz(tmp_path / "m.npz", "omnitrack-svm", {}, w=np.arange(50, dtype=np.float32))
+    data = p.read_bytes()
+    for cut in (len(data) // 2, 10, 0):
+        p.write_bytes(data[:cut])
+        with pytest.raises(ArtefactError, match="not a readable NPZ"):
+            W.load_npz(p, "omnitrack-svm")
+
+
 def test_manifest_skip_and_resume(tmp_path):
     ws = W.Workspace(tmp_path / "ws").ensure()
     m = ws.manifest()

@@ -22,6 +22,8 @@ class SvmConfig:
     view_blend: bool = False  # RAM descriptors: two templates, a person seen from above and one seen from the side, blended by each box's aspect (omnitrack.detect.svm); twice the weights. For a model of one rig: the demo recipe's held-out AP50 (8 sequences) 0.795 → 0.819; off by default because a model of many rigs generalises worse with it (make model's recipe: its held-out rigs 0.675 → 0.684, but the demo rig 0.805 → 0.733 and the real exhibition frame 0.146 → 0.079), and make demo's tracking, mean of track seeds 0–2: AP50 0.742 → 0.751, MOTA 0.580 → 0.610, IDF1 0.604 → 0.566 (IDF1 spans 0.52–0.69 over those seeds)
     platt_holdout: float = 0.2  # fraction of samples held out to fit the first (window-sample) Platt sigmoid
     calibration_frames: int = 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
+    contour: bool = True  # learn the spatial-contour GMM stage (thesis §7; omnitrack.detect.contour) that re-scores the detections: contour fragments matched by oriented chamfer matching, per fragment person/background GMMs, combined with the SVM score on held-out frames; kept only when it ranks the held-out detections better
+    contour_frames: int = 48  # training frames the contour fragments and GMMs are fitted on
     seed: int = 0  # seed of every random draw of this stage
 
     def __post_init__(self):
@@ -33,6 +35,8 @@ class SvmConfig:
             raise ConfigError(f"config key 'train_svm.cv_groups': {self.cv_groups!r} must be sequence or none")
         if self.calibration_frames < 0:
             raise ConfigError(f"config key 'train_svm.calibration_frames': {self.calibration_frames} must be >= 0")
+        if self.contour_frames < 1:
+            raise ConfigError(f"config key 'train_svm.contour_frames': {self.contour_frames} must be >= 1")
         if not 0.0 < self.platt_holdout < 0.9:
             raise ConfigError(f"config key 'train_svm.platt_holdout': {self.platt_holdout} not in (0, 0.9)")
 

@@ -21,6 +21,7 @@ class Detector:
     model: LinearModel
     spec_doc: dict
     digest: str
+    contour: object = None  # the contour stage (omnitrack.detect.contour.ContourModel) when the model has one
 
     @property
     def method(self) -> str:
@@ -58,7 +59,15 @@ class Detector:
                 raise ArtefactError(f"{path}: feature spec {fs.get('descriptor')} "
                                     f"{fs.get('cells_radial')}x{fs.get('cells_angular')} cells gives {dim} "
                                     f"dimensions but the SVM scores {model.dim}; retrain with omnitrack train-svm")
-        return cls(path, model, doc, digest_obj([digest_file(svm), digest_file(spec)]))
+        parts = [digest_file(svm), digest_file(spec)]
+        contour = None
+        cpath = path / "contour.npz"
+        if cpath.exists():
+            from .contour import ContourModel
+
+            contour = ContourModel.load(cpath)
+            parts.append(digest_file(cpath))
+        return cls(path, model, doc, digest_obj(parts), contour)
 
     def posterior(self, extractor, S, boxes):
         """``(K,)`` Platt posterior of person polar boxes on integral histogram ``S`` (see :func:`posterior`)."""
@@ -102,10 +111,23 @@ def size_params(det: Detector) -> dict:
     return {k: float(params.get(k, defaults[k])) for k in ("person_height_m", "person_width_m", "min_person_px")}
 
 
-def build(det: Detector, cam, dcfg, *, scan: dict | None = None):
+def build(det: Detector, cam, dcfg, *, scan: dict | None = None, contour: bool | None = None):
     """The per-camera scanner of a loaded model on camera ``cam`` with the detect config section. The descriptor
     geometry (cells, lattice, context) and the person-size model come from the model's stored spec, never from the
-    current config. ``scan`` overrides the detect config's scan fields (``omnitrack.detect.scan.SCAN_FIELDS``)."""
+    current config. ``scan`` overrides the detect config's scan fields (``omnitrack.detect.scan.SCAN_FIELDS``).
+    A model with a contour stage is wrapped in :class:`omnitrack.detect.contour.ContourVerifier` (the scan runs
+    at its floor, the combined posterior is thresholded) unless ``contour`` (default: ``dcfg.contour``) is off."""
+    use = bool(getattr(dcfg, "contour", True)) if contour is None else bool(contour)
+    if use and det.contour is not None:
+        import dataclasses
+
+        from .contour import ContourVerifier
+
+        floor = float(getattr(dcfg, "floor_prob", 0.01))
+        inner = build(det, cam, dataclasses.replace(dcfg, threshold=min(floor, float(dcfg.threshold))), scan=scan,
+                      contour=False)
+        return ContourVerifier(inner, det.contour, cam.centre, getattr(cam, "mount", "ceiling") == "floor",
+                               float(dcfg.threshold))
     from ..features.descriptors import DescriptorSpec
     from ..features.sampling import make_extractor
     from ..features.sizes import SizeModel

@@ -121,6 +121,150 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     return rec
 
 
+def fit_frames(seqs: list[dict], frame_step: int, n: int) -> list[list[int]]:
+    """Frames of the training sequences for fitting the contour model: ``n`` in all, spread evenly over the
+    sequences and over the annotated frames extract-features read (every ``frame_step``-th from 0), so they are
+    disjoint from :func:`calibration_frames` whenever that has held-out frames."""
+    from ..io.annotations import Annotations
+
+    pools = []
+    for s in seqs:
+        idx = sorted(Annotations.load(s["annotations"]).by_frame())
+        pools.append([i for i in idx if i % frame_step == 0])
+    quota = [0] * len(seqs)
+    left = n
+    while left > 0 and any(q < len(pl) for q, pl in zip(quota, pools)):
+        for k, pl in enumerate(pools):
+            if left > 0 and quota[k] < len(pl):
+                quota[k] += 1
+                left -= 1
+    return [[pl[i] for i in np.unique(np.round(np.linspace(0, len(pl) - 1, q)).astype(int))] if q else []
+            for q, pl in zip(quota, pools)]
+
+
+def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int, min_visibility: float,
+                seed: int, n_random: int = 8):
+    """Learn the contour stage of a model (:mod:`omnitrack.detect.contour`): fragments and GMMs on ``n_fit``
+    training frames (:func:`fit_frames`: the people there, the scan's false detections and ``n_random`` boxes per
+    frame at random azimuths away from people), then the logistic combination with the SVM decision value on the
+    post-NMS detections of ``n_cal`` held-out frames (:func:`calibration_frames`). Returns ``(ContourModel or
+    None, record for spec.json)``; None with the reason when the frames do not support a fit or the combined
+    posterior does not rank the held-out detections better than the SVM's."""
+    import dataclasses
+    import time
+
+    from .. import camera as camera_mod
+    from ..detect import contour as C
+    from ..detect.model import Detector, build
+    from ..detect.svm import FALSE, IGNORED, MATCHED, label_detections, operating_point
+    from ..evaluate.matching import polar_iou
+    from ..features.sampling import gray_of
+    from ..io.annotations import Annotations
+    from ..io.frames import open_source
+
+    t0 = time.perf_counter()
+    params = C.ContourParams()
+    step = int(doc["params"].get("frame_step", 1))
+    fit_picks = fit_frames(seqs, step, n_fit)
+    cal_picks, held_out = calibration_frames(seqs, step, n_cal)
+    if not held_out:
+        return None, {"applied": False, "reason": "no held-out training frames for the combination (frame_step 1)"}
+    floor = float(getattr(dcfg, "floor_prob", 0.01))
+    det = Detector(Path("."), model, doc, "")
+    rng = np.random.default_rng(seed)
+    items = {"fit": [], "cal": []}
+    for s, fp, cp in zip(seqs, fit_picks, cal_picks):
+        want = {**{i: "fit" for i in fp}, **{i: "cal" for i in cp}}
+        if not want:
+            continue
+        cam = camera_mod.load(s["camera"])
+        scanner = build(det, cam, dataclasses.replace(dcfg, threshold=floor), contour=False)
+        flip = getattr(cam, "mount", "ceiling") == "floor"
+        by_frame = Annotations.load(s["annotations"]).by_frame()
+        for fr in open_source(s["source"]).frames(stop=max(want) + 1):
+            if fr.index not in want:
+                continue
+            boxes, f, _ = scanner.detect(gray_of(fr.image, getattr(getattr(scanner, "ex", None), "spec", None)))
+            fa = by_frame[fr.index]
+            ppl = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
+            vis = np.array([q.visibility for q in fa.people], float)
+            lab = label_detections(boxes, f, ppl, vis, iou_min=CALIBRATION_IOU, min_visibility=min_visibility)
+            items[want[fr.index]].append({"gray": C._to_u8_gray(gray_of(fr.image)), "centre": cam.centre,
+                                          "flip": flip, "boxes": boxes, "f": np.asarray(f, float), "lab": lab,
+                                          "ppl": ppl, "vis": vis})
+    fit, cal = items["fit"], items["cal"]
+    for it in fit:  # the person and background boxes of each fit frame
+        pos = np.concatenate([it["ppl"][it["vis"] >= min_visibility], it["boxes"][it["lab"] == MATCHED]])
+        neg = it["boxes"][it["lab"] == FALSE]
+        if n_random and len(it["boxes"]):
+            rb = it["boxes"][rng.integers(len(it["boxes"]), size=n_random)].copy()
+            rb[:, 0] = rng.uniform(0, 2 * np.pi, n_random)
+            if len(it["ppl"]):
+                rb = rb[polar_iou(rb, it["ppl"]).max(axis=1) < 0.1]
+            neg = np.concatenate([neg, rb])
+        it["pos"], it["neg"] = pos.reshape(-1, 4), neg.reshape(-1, 4)
+    exemplars = []
+    for it in fit[: max(1, len(fit) // 2)]:  # fragments are drawn from the first half's well-visible people
+        ef = C.edge_frame(it["gray"], params)
+        exemplars += [C.box_points(ef, b, it["centre"], it["flip"]) for b, v in zip(it["ppl"], it["vis"])
+                      if v >= 0.8]
+
+    def matcher(key):
+        def match(pts, starts):
+            parts = [C.match_fragments(C.edge_frame(it["gray"], params), it[key], it["centre"], it["flip"], pts,
+                                       starts, params) for it in fit if len(it[key])]
+            return np.concatenate(parts) if parts else np.zeros((0, len(starts) - 1, 3))
+        return match
+
+    rec = {"fit_frames": int(len(fit)), "calibration_frames": int(len(cal)), "params": params.__dict__}
+    try:
+        cm = C.fit_contour_model(exemplars, matcher("pos"), matcher("neg"), params, seed=seed, log=log)
+        fs, Ss, ys = [], [], []
+        for it in cal:
+            if not len(it["boxes"]):
+                continue
+            S = cm.llr(cm.features(C.edge_frame(it["gray"], params), it["boxes"], it["centre"], it["flip"]))
+            fs.append(it["f"])
+            Ss.append(S)
+            ys.append(it["lab"])
+        f = np.concatenate(fs) if fs else np.zeros(0)
+        S = np.concatenate(Ss) if Ss else np.zeros(0)
+        lab = np.concatenate(ys) if ys else np.zeros(0, np.int8)
+        k = lab != IGNORED
+        cm.combine = C.fit_combination(f[k], S[k], lab[k] == MATCHED)
+    except InputDataError as exc:
+        log.warning("no contour stage: %s", exc)
+        rec.update(applied=False, reason=str(exc), seconds=time.perf_counter() - t0)
+        return None, rec
+    n_people = int(sum(np.sum(it["vis"] >= min_visibility) for it in cal))
+    from ..evaluate.detection import average_precision, pr_curve
+
+    def ap(score):  # the held-out detections' AP (their own matching; people never detected count as misses)
+        r, p, _ = pr_curve(score[k], lab[k] == MATCHED, np.zeros(int(k.sum()), bool), n_people)
+        return average_precision(r, p)
+
+    p_comb = cm.prob(f, S)
+    ap_svm, ap_comb = ap(np.asarray(f, float)), ap(p_comb)
+    cm.meta.update(combine_source="train-svm: held-out whole-frame detections")
+    pos = lab == MATCHED
+    rec.update(combine={"svm": float(cm.combine[0]), "contour": float(cm.combine[1]), "bias": float(cm.combine[2])},
+               n_fragments=cm.n_fragments, n_candidates=cm.meta["n_candidates"],
+               n_person_boxes=cm.meta["n_person_boxes"], n_background_boxes=cm.meta["n_background_boxes"],
+               auc=cm.meta["auc"], n_detections=int(k.sum()), n_true=int(np.sum(pos)),
+               heldout_ap_svm=ap_svm, heldout_ap_combined=ap_comb,
+               at_0_5_svm=operating_point(f, lab, model.A, model.B, n_people),
+               seconds=time.perf_counter() - t0)
+    if not (cm.combine[1] > 0 and ap_comb >= ap_svm):
+        reason = (f"the contour term does not help on held-out frames (weight {cm.combine[1]:.3g}, AP "
+                  f"{ap_svm:.4f} -> {ap_comb:.4f})")
+        log.info("no contour stage: %s", reason)
+        rec.update(applied=False, reason=reason)
+        return None, rec
+    rec["applied"] = True
+    log.info("contour stage: %d fragments, held-out detections' AP %.4f -> %.4f", cm.n_fragments, ap_svm, ap_comb)
+    return cm, rec
+
+
 def miner(spec_doc: dict, jobs: int = 1, blend: bool = False, groups: bool = False):
     """``mine(w, b, cap)`` over the training sequences recorded in the feature spec (person-free regions); ``jobs``
     sequences at a time in worker processes. ``blend``: ``w`` is a view-blended model's and the mined windows come
@@ -245,6 +389,20 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
         doc["platt"] = {"A": float(model.A), "B": float(model.B)}
         model.meta["platt_source"] = "train-svm: whole-frame detections" if cal["applied"] else \
             "train-svm: window samples"
+    cpath = mdir / "contour.npz"
+    contour = None
+    if sc.contour and fs.get("descriptor") in ("ram-hog", "ram-haar", "ram-gradcode"):
+        if n_cal <= 0:
+            doc["contour"] = {"applied": False, "reason": "train_svm.calibration_frames is 0: no held-out frames"}
+        else:
+            mv = float(spec_doc["params"].get("min_visibility", 0.5))
+            contour, doc["contour"] = fit_contour(model, doc, cfg.detect, spec_doc["sequences"],
+                                                  int(sc.contour_frames), n_cal, mv, sc.seed)
+    if contour is not None:
+        contour.save(cpath)
+        doc["contour"]["digest"] = digest_file(cpath)
+    elif cpath.exists():
+        cpath.unlink()  # a stale contour stage of an earlier training must not be read with the new SVM
     model.save(out)
     write_json(mspec, doc)
     man.record(STAGE, name, key, status="done", C=report["C"], cv_ap=report["cv_ap"])

@@ -258,3 +258,89 @@ def test_contour_model_errors(tmp_path):
     svm = save_npz(tmp_path / "svm.npz", "omnitrack-svm", {}, w=np.zeros(3))
     with pytest.raises(ArtefactError):
         C.ContourModel.load(svm)
+
+
+TINY = """\
+synth:
+  preset: demo
+  sequences: 2
+  frames: 24
+  seed: 3
+  size: 480
+extract_features:
+  frame_step: 2
+  negatives_per_frame: 30
+train_svm:
+  c_grid: [0.1]
+  cv_folds: 2
+  hard_negative_rounds: 1
+  hard_negatives_per_round: 500
+  calibration_frames: 12
+  contour_frames: 12
+"""
+
+
+def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
+    """train-svm fits the contour stage on training frames and its combination on held-out ones, writes
+    contour.npz beside svm.npz; a loaded model carries it (and its digest), detect re-scores with it unless
+    detect.contour is off, a damaged file is refused, and retraining without it removes the stale file."""
+    import dataclasses
+    import json
+
+    from omnitrack import camera as camera_mod
+    from omnitrack.config import load as load_config
+    from omnitrack.detect.model import Detector, build
+    from omnitrack.detect.scan import RamDetector
+    from omnitrack.features.dataset import read_dataset
+    from omnitrack.features.sampling import gray_of
+    from omnitrack.io.frames import open_source
+    from omnitrack.stages import extract_features, synth, train_svm
+    from omnitrack.workspace import Workspace
+
+    ws_dir = tmp_path / "ws"
+    ws_dir.mkdir()
+    (ws_dir / "config.yaml").write_text(TINY)
+    data = tmp_path / "data"
+    ws = Workspace(ws_dir)
+    cfg = load_config(ws_dir / "config.yaml")
+    synth.run(ws, cfg, data, preset="demo", progress=False)
+    extract_features.run(ws, cfg, data, progress=False)
+    train_svm.run(ws, cfg, progress=False)
+    mdir = ws_dir / "models" / "ram-hog"
+    rec = json.loads((mdir / "spec.json").read_text())["contour"]
+    assert rec["applied"], rec
+    assert rec["combine"]["contour"] > 0 and rec["heldout_ap_combined"] >= rec["heldout_ap_svm"]
+    assert rec["fit_frames"] == 12 and rec["calibration_frames"] == 12 and 1 <= rec["n_fragments"] <= 30
+    det = Detector.load(mdir)
+    assert det.contour is not None and det.contour.n_fragments == rec["n_fragments"]
+    seq = read_dataset(data, split=None)[0]
+    cam = camera_mod.load(seq.camera)
+    frames = [fr.image for fr in open_source(seq.source).frames(step=6)][:3]
+    v = build(det, cam, cfg.detect)
+    assert isinstance(v, C.ContourVerifier) and isinstance(v.scanner, RamDetector)
+    plain = build(det, cam, dataclasses.replace(cfg.detect, contour=False))
+    assert isinstance(plain, RamDetector)
+    n_boxes = 0
+    for im in frames:
+        g = gray_of(im, v.ex.spec)
+        b0, f0, p0 = plain.detect(g)
+        b, f, p = v.detect(g)
+        # the combined posterior of exactly the scan's detections, thresholded and re-ranked
+        S = det.contour.llr(det.contour.features(C.edge_frame(g, det.contour.params), b0, cam.centre, False))
+        want = det.contour.prob(f0, S)
+        keep = want >= cfg.detect.threshold
+        assert len(b) == int(keep.sum()) and np.all(np.diff(p) <= 0)
+        np.testing.assert_allclose(np.sort(p), np.sort(want[keep]))
+        np.testing.assert_allclose(p0, det.model.prob(f0))
+        n_boxes += len(b)
+    assert n_boxes > 0
+    # the digest covers the contour stage
+    saved = (mdir / "contour.npz").read_bytes()
+    (mdir / "contour.npz").unlink()
+    assert Detector.load(mdir).digest != det.digest and Detector.load(mdir).contour is None
+    (mdir / "contour.npz").write_bytes(saved[: len(saved) // 2])
+    with pytest.raises(ArtefactError, match="contour.npz"):
+        Detector.load(mdir)
+    train_svm.run(ws, cfg.replace("train_svm", contour=False), progress=False)
+    assert not (mdir / "contour.npz").exists()
+    assert json.loads((mdir / "spec.json").read_text()).get("contour") is None
