@@ -138,11 +138,13 @@ def main(argv=None) -> int:
              "the figure that does not depend on other load). RAM: gradients (per colour channel on colour input) are "
              "computed inside the binning + integral pass (one figure); cell look-ups, block normalisation and SVM "
              "dot products are one fused kernel call per frame with the cascade; NMS includes the local width/shift "
-             "and radial searches (split in the second table).", "",
+             "and radial searches (split in the second table); contour stage = edge map, distance transform and "
+             "chamfer matching of the post-NMS detections (omnitrack.detect.contour; only for a model that has one).",
+             "",
              "| frames | method | input | fps (wall) | ms/frame (wall) | CPU ms/frame | fps (CPU) | gradients+binning"
-             "+integral | cell look-ups + SVM | remap | HOG+SVM (OpenCV) | NMS | windows/frame "
+             "+integral | cell look-ups + SVM | remap | HOG+SVM (OpenCV) | NMS | contour stage | windows/frame "
              "| ratio vs unwrap-hog (CPU) |",
-             "|---|" + "---|" * 13]
+             "|---|" + "---|" * 14]
     for (mod, m), r in rows.items():
         s = r["split"]
         base = rows.get((mod, "unwrap-hog"), {}).get("cpu_ms")
@@ -154,6 +156,7 @@ def main(argv=None) -> int:
         lines.append(f"| {mod} ({r['n']}) | {m} | {r['input']} | {r['fps']:.1f} | {r['ms']:.1f} | {r['cpu_ms']:.1f} | "
                      f"{1000 / r['cpu_ms']:.1f} | {c('gradients', 'binning', 'integral')} | "
                      f"{c('lookups', 'svm', 'lookups+svm')} | {c('remap')} | {c('hog+svm')} | {c('nms')} | "
+                     f"{c('contour')} | "
                      f"{r['windows'] or '—'} | {ratio} |")
     post = [(k, r) for k, r in rows.items() if "post.nms" in r["split"]]
     if post:

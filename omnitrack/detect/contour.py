@@ -43,7 +43,7 @@ class ContourParams:
     min_points: int = 8  # fewest edge points a candidate holds
     max_points: int = 24  # points kept per fragment (a random subset of its edge points)
     tau: float = 0.1  # truncation distance, a fraction of the box's radial length (thesis: 0.1 window height)
-    lam: float = 0.3  # orientation weight λ of d_OCM (thesis 0.5; 0.3 with edge_quantile 0.95 measured best on make demo)
+    lam: float = 0.3  # orientation weight λ of d_OCM (thesis 0.5; 0.3 with edge_quantile 0.95 was best on make demo)
     search: float = 0.1  # search offsets: −search … +search of the box on each axis
     search_steps: int = 5  # offsets per axis
     components: int = 3  # GMM components per fragment and class
@@ -403,7 +403,9 @@ class ContourVerifier:
     """A scanner whose detections are re-scored by a contour model: the wrapped scanner runs with its threshold
     at its floor, each detection's posterior becomes the logistic combination of its SVM decision value and its
     contour log-likelihood ratio, and the threshold applies to that posterior. ``detect`` returns ``(boxes,
-    scores, probs)`` like every scanner; ``scores`` stay the SVM decision values."""
+    scores, probs)`` like every scanner; ``scores`` are the combination's logits (the decision value of the final
+    stage, so a ranking by score is the ranking by posterior), the SVM's own decision values of the last frame
+    stay in ``last_svm``."""
 
     def __init__(self, scanner, contour: ContourModel, centre, flip: bool, threshold: float):
         self.scanner = scanner
@@ -411,7 +413,8 @@ class ContourVerifier:
         self.centre = (float(centre[0]), float(centre[1]))
         self.flip = bool(flip)
         self.threshold = float(threshold)
-        self.last_contour = None  # S of the last frame's detections before the threshold
+        self.last_contour = None  # S of the last frame's detections
+        self.last_svm = None  # and their SVM decision values
 
     def __getattr__(self, name):  # everything else (ex, n_windows, boxes, ...) is the wrapped scanner's
         return getattr(self.scanner, name)
@@ -426,10 +429,12 @@ class ContourVerifier:
             S = self.contour.llr(self.contour.features(ef, boxes, self.centre, self.flip))
         else:
             S = np.zeros(0)
+        z = self.contour.logit(f, S)
         p = self.contour.prob(f, S)
-        self.last_contour = S
         keep = p >= self.threshold
-        order = np.argsort(-p[keep], kind="mergesort")
+        order = np.argsort(-z[keep], kind="mergesort")
+        self.last_contour = S[keep][order]
+        self.last_svm = np.asarray(f, float)[keep][order]
         if timings is not None:
             timings["contour"] = timings.get("contour", 0.0) + time.perf_counter() - t0
-        return boxes[keep][order], np.asarray(f)[keep][order], p[keep][order]
+        return boxes[keep][order], z[keep][order], p[keep][order]

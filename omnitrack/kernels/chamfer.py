@@ -20,7 +20,7 @@ import math
 import numba as nb
 import numpy as np
 
-BIG = 1 << 40  # the squared "distance" of a pixel whose column holds no edge pixel (> any real one)
+BIG = 1 << 30  # the squared "distance" of a pixel whose column holds no edge pixel (> any real one; sides < 2^15)
 _INF = 1 << 62
 
 
@@ -35,8 +35,10 @@ def edt(edges):
     distances. The envelope's breakpoints are kept as integer fractions and compared by cross-multiplication, so
     the whole transform is integer arithmetic (exact; no division in the inner loop)."""
     h, w = edges.shape
+    if h >= 32768 or w >= 32768:
+        raise ValueError("edt: the edge map must be under 32768 pixels on each side")
     colrow = np.empty((h, w), np.int32)  # the nearest edge row in the pixel's column (-1: none)
-    g = np.empty((h, w), np.int64)  # its squared distance (BIG: none)
+    g = np.empty((h, w), np.int32)  # its squared distance (BIG: none); int32 halves the memory traffic
     last = np.full(w, -1, np.int32)
     for y in range(h):  # the last edge row above (or at) each pixel
         for x in range(w):
@@ -66,10 +68,10 @@ def edt(edges):
         zn[1] = _INF
         zd[1] = 1
         for q in range(1, w):
-            fq = f[q] + q * q
+            fq = np.int64(f[q]) + q * q
             while True:
                 p = v[k]
-                num = fq - (f[p] + p * p)
+                num = fq - (np.int64(f[p]) + p * p)
                 den = 2 * (q - p)
                 # the intersection num / den lies right of breakpoint k: q's parabola joins after p's
                 if k == 0 or num * zd[k] > zn[k] * den:
@@ -86,7 +88,7 @@ def edt(edges):
             while zn[k + 1] != _INF and zn[k + 1] < x * zd[k + 1]:
                 k += 1
             p = v[k]
-            dd = (x - p) * (x - p) + f[p]
+            dd = (x - p) * (x - p) + np.int64(f[p])
             if dd >= BIG:
                 dist[y, x] = np.inf
                 nearest[y, x] = -1

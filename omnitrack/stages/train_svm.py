@@ -147,7 +147,8 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
     """Learn the contour stage of a model (:mod:`omnitrack.detect.contour`): fragments and GMMs on ``n_fit``
     training frames (:func:`fit_frames`: the people there, the scan's false detections and ``n_random`` boxes per
     frame at random azimuths away from people), then the logistic combination with the SVM decision value on the
-    post-NMS detections of ``n_cal`` held-out frames (:func:`calibration_frames`). Returns ``(ContourModel or
+    post-NMS detections of ``n_cal`` held-out frames (:func:`calibration_frames`); with several training
+    sequences the two sets are alternate sequences. Returns ``(ContourModel or
     None, record for spec.json)``; None with the reason when the frames do not support a fit or the combined
     posterior does not rank the held-out detections better than the SVM's."""
     import dataclasses
@@ -165,10 +166,23 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
     t0 = time.perf_counter()
     params = C.ContourParams()
     step = int(doc["params"].get("frame_step", 1))
-    fit_picks = fit_frames(seqs, step, n_fit)
-    cal_picks, held_out = calibration_frames(seqs, step, n_cal)
-    if not held_out:
-        return None, {"applied": False, "reason": "no held-out training frames for the combination (frame_step 1)"}
+    # with two or more training sequences the combination is fitted on sequences the fragments and GMMs never saw
+    # (alternate ones), so its weights see the contour score as it is on new footage: fitted on other frames of
+    # the same sequences, the combined posterior came out over-confident on new rooms (make demo: precision at
+    # p >= 0.5 0.93 -> 0.82, MOTA 0.70 -> 0.52)
+    split = len(seqs) >= 2
+    fit_seqs = [i for i in range(len(seqs)) if not split or i % 2 == 0]
+    cal_seqs = [i for i in range(len(seqs)) if not split or i % 2 == 1]
+    fit_sub = fit_frames([seqs[i] for i in fit_seqs], step, n_fit)
+    cal_sub, held_out = calibration_frames([seqs[i] for i in cal_seqs], step, n_cal)
+    if not held_out and not split:
+        return None, {"applied": False, "reason": "one training sequence and no held-out frames (frame_step 1)"}
+    fit_picks = [[] for _ in seqs]
+    cal_picks = [[] for _ in seqs]
+    for i, fp in zip(fit_seqs, fit_sub):
+        fit_picks[i] = fp
+    for i, cp in zip(cal_seqs, cal_sub):
+        cal_picks[i] = cp
     floor = float(getattr(dcfg, "floor_prob", 0.01))
     det = Detector(Path("."), model, doc, "")
     rng = np.random.default_rng(seed)
@@ -216,7 +230,9 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
             return np.concatenate(parts) if parts else np.zeros((0, len(starts) - 1, 3))
         return match
 
-    rec = {"fit_frames": int(len(fit)), "calibration_frames": int(len(cal)), "params": params.__dict__}
+    rec = {"fit_frames": int(len(fit)), "calibration_frames": int(len(cal)), "params": params.__dict__,
+           "fit_sequences": [seqs[i]["name"] for i in fit_seqs if fit_picks[i]],
+           "calibration_sequences": [seqs[i]["name"] for i in cal_seqs if cal_picks[i]]}
     try:
         cm = C.fit_contour_model(exemplars, matcher("pos"), matcher("neg"), params, seed=seed, log=log)
         fs, Ss, ys = [], [], []

@@ -139,7 +139,8 @@ def test_fragment_scores_equal_plain_reference_and_self_match_is_perfect(flip):
             assert F[i, k, 2] == pytest.approx(sc, abs=1e-6)  # float32 distances
             assert (F[i, k, 0], F[i, k, 1]) == pytest.approx((a, t))
     # each fragment's own edge pixels, matched in the box they came from: distance 0, same orientation
-    assert np.all(F[0, :, 2] == pytest.approx(1.0, abs=1e-6)) and np.all(F[0, :2, :2] == 0)  # (a lone point may tie elsewhere)
+    # (a lone point may tie at another offset)
+    assert np.all(F[0, :, 2] == pytest.approx(1.0, abs=1e-6)) and np.all(F[0, :2, :2] == 0)
 
 
 def test_fragment_matching_is_equivariant_under_a_90_degree_rotation():
@@ -311,6 +312,9 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
     assert rec["applied"], rec
     assert rec["combine"]["contour"] > 0 and rec["heldout_ap_combined"] >= rec["heldout_ap_svm"]
     assert rec["fit_frames"] == 12 and rec["calibration_frames"] == 12 and 1 <= rec["n_fragments"] <= 30
+    # fitted and combined on different sequences
+    assert rec["fit_sequences"] and rec["calibration_sequences"]
+    assert not set(rec["fit_sequences"]) & set(rec["calibration_sequences"])
     det = Detector.load(mdir)
     assert det.contour is not None and det.contour.n_fragments == rec["n_fragments"]
     seq = read_dataset(data, split=None)[0]
@@ -331,6 +335,8 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
         keep = want >= cfg.detect.threshold
         assert len(b) == int(keep.sum()) and np.all(np.diff(p) <= 0)
         np.testing.assert_allclose(np.sort(p), np.sort(want[keep]))
+        np.testing.assert_allclose(np.sort(f), np.sort(det.contour.logit(f0, S)[keep]))  # scores: its logits
+        np.testing.assert_allclose(np.sort(v.last_svm), np.sort(f0[keep]))
         np.testing.assert_allclose(p0, det.model.prob(f0))
         n_boxes += len(b)
     assert n_boxes > 0
