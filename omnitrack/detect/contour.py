@@ -50,6 +50,10 @@ class ContourParams:
     edge_quantile: float = 0.95  # Canny's high threshold: this quantile of the gradient magnitude in the frame
     edge_low: float = 0.4  # the low threshold as a fraction of the high one
     max_corr: float = 0.85  # a fragment whose scores correlate more than this with a kept one is a near-copy
+    frame_centre: bool = False  # S minus the frame's median S over its detections (shrunk to the training median
+    # for frames with few detections), against a room's edge density moving every box's S together. Measured on
+    # make demo: no effect (AP50 0.811 / 0.810, precision at p >= 0.5 0.813 / 0.814), so off
+    centre_prior: float = 5.0  # detections' worth of weight the training median gets in that shrinkage
 
     def offsets(self) -> np.ndarray:
         return np.linspace(-self.search, self.search, max(1, int(self.search_steps)))
@@ -201,6 +205,7 @@ class ContourModel:
     gmm_neg: list
     combine: np.ndarray  # (3,): logit = combine[0]·f_svm + combine[1]·S + combine[2]
     meta: dict = field(default_factory=dict)
+    s_ref: float = 0.0  # the median S of the calibration detections (the frame centring's prior)
 
     @property
     def n_fragments(self) -> int:
@@ -218,6 +223,15 @@ class ContourModel:
         for k in range(self.n_fragments):
             S += self.weights[k] * (self.gmm_pos[k].logpdf(F[:, k]) - self.gmm_neg[k].logpdf(F[:, k]))
         return S
+
+    def frame_llr(self, F) -> np.ndarray:
+        """:meth:`llr` of one frame's detections, centred on the frame (``params.frame_centre``)."""
+        S = self.llr(F)
+        if not self.params.frame_centre or not len(S):
+            return S
+        n = len(S)
+        w = n / (n + self.params.centre_prior)
+        return S - (w * float(np.median(S)) + (1 - w) * self.s_ref)
 
     def logit(self, f_svm, S) -> np.ndarray:
         a, c, d = self.combine
@@ -245,7 +259,7 @@ class ContourModel:
         wn, mn, cn = pack(self.gmm_neg)
         meta = dict(self.meta, params=self.params.__dict__)
         return save_npz(path, FORMAT, meta, points=self.points, starts=self.starts, weights=self.weights,
-                        combine=self.combine, pos_w=wp, pos_mu=mp, pos_cov=cp, neg_w=wn, neg_mu=mn, neg_cov=cn)
+                        combine=self.combine, s_ref=np.float64(self.s_ref), pos_w=wp, pos_mu=mp, pos_cov=cp, neg_w=wn, neg_mu=mn, neg_cov=cn)
 
     @classmethod
     def load(cls, path) -> "ContourModel":
@@ -267,7 +281,7 @@ class ContourModel:
                 return gs
 
             return cls(params, pts, starts, a["weights"].astype(float), unpack("pos"), unpack("neg"),
-                       a["combine"].astype(float), meta)
+                       a["combine"].astype(float), meta, float(a["s_ref"]))
         except (KeyError, TypeError) as exc:
             raise ArtefactError(f"{path}: not a complete contour model ({exc}); retrain with omnitrack "
                                 f"train-svm") from None
@@ -426,7 +440,7 @@ class ContourVerifier:
         t0 = time.perf_counter()
         if len(boxes):
             ef = edge_frame(gray, self.contour.params)
-            S = self.contour.llr(self.contour.features(ef, boxes, self.centre, self.flip))
+            S = self.contour.frame_llr(self.contour.features(ef, boxes, self.centre, self.flip))
         else:
             S = np.zeros(0)
         z = self.contour.logit(f, S)

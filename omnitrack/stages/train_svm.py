@@ -235,14 +235,16 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
            "calibration_sequences": [seqs[i]["name"] for i in cal_seqs if cal_picks[i]]}
     try:
         cm = C.fit_contour_model(exemplars, matcher("pos"), matcher("neg"), params, seed=seed, log=log)
-        fs, Ss, ys = [], [], []
+        fs, Fs, ys = [], [], []
         for it in cal:
             if not len(it["boxes"]):
                 continue
-            S = cm.llr(cm.features(C.edge_frame(it["gray"], params), it["boxes"], it["centre"], it["flip"]))
+            Fs.append(cm.features(C.edge_frame(it["gray"], params), it["boxes"], it["centre"], it["flip"]))
             fs.append(it["f"])
-            Ss.append(S)
             ys.append(it["lab"])
+        if Fs:
+            cm.s_ref = float(np.median(np.concatenate([cm.llr(F) for F in Fs])))
+        Ss = [cm.frame_llr(F) for F in Fs]
         f = np.concatenate(fs) if fs else np.zeros(0)
         S = np.concatenate(Ss) if Ss else np.zeros(0)
         lab = np.concatenate(ys) if ys else np.zeros(0, np.int8)

@@ -237,6 +237,20 @@ def test_fit_contour_model_separates_people_from_clutter_and_round_trips(tmp_pat
     F = cm.features(ef, boxes, centre, False)
     np.testing.assert_allclose(cm2.llr(cm2.features(ef, boxes, centre, False)), cm.llr(F))
     np.testing.assert_allclose(cm2.prob([0.3], cm2.llr(F)), cm.prob([0.3], cm.llr(F)))
+    # frame centring: the frame's median S, shrunk towards the stored training median by centre_prior detections
+    import dataclasses
+
+    cm.s_ref = 0.7
+    cm.params = dataclasses.replace(cm.params, frame_centre=True)
+    cm2 = C.ContourModel.load(cm.save(tmp_path / "contour2.npz"))
+    assert cm2.s_ref == 0.7
+    Sf = cm2.frame_llr(F)
+    n = len(F)
+    w = n / (n + cm2.params.centre_prior)
+    np.testing.assert_allclose(Sf, cm.llr(F) - (w * np.median(cm.llr(F)) + (1 - w) * 0.7))
+    assert len(cm2.frame_llr(F[:0])) == 0
+    cm2.params = dataclasses.replace(cm2.params, frame_centre=False)
+    np.testing.assert_allclose(cm2.frame_llr(F), cm.llr(F))
     # the same seed gives the same model
     cm3, Sp3, _ = _fit_scene_model()
     np.testing.assert_array_equal(cm3.points, cm.points)
@@ -277,6 +291,7 @@ train_svm:
   hard_negative_rounds: 1
   hard_negatives_per_round: 500
   calibration_frames: 12
+  contour: true
   contour_frames: 12
 """
 
@@ -330,7 +345,7 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
         b0, f0, p0 = plain.detect(g)
         b, f, p = v.detect(g)
         # the combined posterior of exactly the scan's detections, thresholded and re-ranked
-        S = det.contour.llr(det.contour.features(C.edge_frame(g, det.contour.params), b0, cam.centre, False))
+        S = det.contour.frame_llr(det.contour.features(C.edge_frame(g, det.contour.params), b0, cam.centre, False))
         want = det.contour.prob(f0, S)
         keep = want >= cfg.detect.threshold
         assert len(b) == int(keep.sum()) and np.all(np.diff(p) <= 0)
