@@ -23,6 +23,15 @@ import math
 import numba as nb
 import numpy as np
 
+# LLVM fast-math flags of the vectorised kernels. Not the whole set (``fastmath=True``): with reassociation,
+# reciprocal and approximate-function rewrites the vectorised loop body and its scalar remainder round differently,
+# and which pixels fall in which depends on the arrays' addresses, so a kernel's result changed (by ~1e-7
+# relative) from run to run with the memory layout — seen on an AVX-512 host: the bit-for-bit colour-kernel tests
+# failed one run in two and train-svm's hard-negative mining was not reproducible. These flags keep FMA contraction
+# and the no-NaN / no-Inf assumptions, which change nothing between the two paths; the speed is the same within
+# the VM's noise.
+FASTMATH = {"nnan", "ninf", "contract"}
+
 _PI = math.pi
 
 
@@ -456,7 +465,7 @@ def block_grid(S, i0, i1, cw, ncr, block, bstride, clip, eps, flip_r, orient):
     return G
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def score_row(G, W, b, starts, bstride):
     """Linear SVM scores of the windows of one row starting at cell columns ``starts``: Σ over the window's blocks
     of ``W[br, ba] · G[br, (m0 + ba·bstride) mod ncols]`` + b. ``W (nbr, nba, blen)`` is the weight vector in the
@@ -511,7 +520,7 @@ def unsigned_angle(gt, gr):
     return _octant_angle(z, swap, gr)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def bin_image_orientations_into(H, img, pix, pbin, cosp, sinp, fr, ft):
     """:func:`gradients` + :func:`bin_orientations_into` in one pass over the lattice pixels (the gradient of each
     lattice pixel computed where it is needed; image-border pixels have zero gradient). Same votes; the pixels are
@@ -558,7 +567,7 @@ def _frame_gradient(gxv, gyv, c, s, fr, ft):
     return math.sqrt(gr * gr + gt * gt), unsigned_angle(gt, gr)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")
 def _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2):
     """Normalised block (br, column mm mod ncols) of a row into ``G[br, mm]``: its L2 norm from the cells' squared
     norms ``cn``, then (``clip`` < 1) clip and renormalise (L2-Hys) — the clip and the second norm in the same pass
@@ -594,7 +603,7 @@ def _block_into(G, br, mm, cells2, k, cn, ncols, block, bstride, clip, eps2):
                 g[o + j] = src[base + j] * sc
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")
 def _cell_row(S, cells2, cn, uu, ra, rb, edges, ncols, block, k, refl, band):
     """Cell row ``uu`` of a scan row (rings ``[ra, rb)``, columns between ``edges``) into ``cells2[uu]`` (flat
     ``(ncols + block)·k``, the first ``block`` columns repeated after the last) and its cells' squared norms
@@ -627,7 +636,7 @@ def _cell_row(S, cells2, cn, uu, ra, rb, edges, ncols, block, k, refl, band):
         cn[uu, ncols + m] = cn[uu, mm]
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")
 def _cell_one(S, cells, cn, uu, ra, rb, e0, e1, m, ncols, block, k, refl):
     """Cell (``uu``, column ``m``) alone, as :func:`_cell_row` forms it (and its wrap copy)."""
     q = np.float32(0.0)
@@ -644,7 +653,7 @@ def _cell_one(S, cells, cn, uu, ra, rb, e0, e1, m, ncols, block, k, refl):
         cn[uu, ncols + m] = q
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, b, starts, out,
              stage1, t1):
     """Linear-SVM scores of one scan row, fused: cell sums → block normalisation → dot products.
@@ -757,7 +766,7 @@ def scan_row(S, i0, i1, ncols, ncr, nca, block, bstride, clip, eps, flip_r, orie
         out[n] = acc + b
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """Gradients, binning and the polar integral histogram in one pass, with no fine histogram in memory:
     ``S (nr + 1, na + 1, k)`` of :func:`integral` ∘ :func:`bin_image_orientations_into` (to float rounding: the
@@ -789,7 +798,7 @@ def integral_image_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gm
         _ring_votes(S, i, bstart, n0, mags, poss, acc, row)
     return S
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def colour_gradient_image_into(img, gx, gy):
     """Dalal–Triggs colour gradient of an 8-bit (h, w, 3) frame into float32 ``gx, gy (h, w)``: at each interior
     pixel the central differences of the channel with the largest squared magnitude (the lowest channel index on
@@ -821,7 +830,7 @@ def colour_gradient_image_into(img, gx, gy):
             gyr[x] = np.float32(by)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, gmin, gx, gy):
     """:func:`integral_image_orientations_into` for an 8-bit (h, w, 3) colour frame: each lattice pixel's gradient
     from its channel with the largest central-difference gradient (Dalal & Triggs's colour HOG, the rule of
@@ -835,7 +844,7 @@ def integral_colour_orientations_into(S, img, pix, bstart, cosp, sinp, fr, ft, g
     return integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft, gmin)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def integral_gradient_orientations_into(S, gx, gy, pix, bstart, cosp, sinp, fr, ft, gmin=0.0):
     """:func:`integral_image_orientations_into` from precomputed gradient images ``gx, gy`` (float32, e.g.
     ``colour_gradients``): the reference the fused colour kernel is checked against bit for bit."""
@@ -870,7 +879,7 @@ def _frame_gradient_nb(gxv, gyv, c, s, fr, ft):
     return (-1.0 if zero else math.sqrt(gr * gr + gt * gt)), unsigned_angle(gt, gr)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True, inline="always")
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH, inline="always")
 def _unsigned_angle_sel(gt, gr):
     """:func:`unsigned_angle` with no early return (a zero gradient divides by 1 instead and gives 0 all the
     same), so a loop calling it has no control flow and vectorises; the arithmetic is otherwise the same."""
@@ -884,7 +893,7 @@ def _unsigned_angle_sel(gt, gr):
     return _octant_angle(z, swap, gr)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _ring_orientations(gx, gy, cosp, sinp, fr, ft, n0, n1, inv, mags, poss, gmin):
     """Magnitude and orientation-vote position of the lattice pixels ``n0 .. n1 - 1`` (one ring) from their image
     gradients ``gx/gy[n - n0]`` (float32): the pixel's frame rotation and Jacobian factors, the magnitude (−1, no
@@ -955,7 +964,7 @@ def _acc_vote(acc, pos, mag, k):
 
 
 # ------------------------------------------------------------------------------- the whole scan in one call
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN):
     """Every cell of one scan row, bin planes with the columns contiguous: ``CT[uu, c, m]`` for cell row ``uu``,
     bin ``c`` (reflected on a radial flip), cell column ``m < ncols``, then ``block + span`` wrap copies of the
@@ -998,7 +1007,7 @@ def _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, 
             nrm[ncols + i] = nrm[mm]
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN, sel):
     """:func:`_row_cells` for the cell rows ``uu`` with ``sel[uu]`` only (each boundary read at most once)."""
     have = -1  # the reading-order boundary whose band BB[have % 2] holds
@@ -1038,7 +1047,7 @@ def _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, 
             nrm[ncols + i] = nrm[mm]
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _cascade_row(S, edges, bnd, ncols, ncr, k, block, bstride, span, flip_r, refl, BB, CT, CN, need1, Wr, order_br,
                  n1, nbr, nba, blen, hys, cl, eps2, sc, q, R, b, t1, starts, out, cmark, bmark, pos):
     """One scan row with the cascade, scores into ``out`` (−inf for a window rejected at stage 1): the cells of
@@ -1161,7 +1170,7 @@ def _cascade_row(S, edges, bnd, ncols, ncr, k, block, bstride, span, flip_r, ref
         out[n] = R[starts[n]] + b if pass_[n] else -np.inf
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _block_row_values(CT, CN, u0, ncols, block, k, hys, cl, eps2, sc, q, T):
     """The normalised blocks of one block row (cell rows ``u0 … u0 + block − 1``) at every block column ``m <
     ncols``, one row of ``T`` per block dimension ``j = (du·block + dv)·k + c`` (the weights' order): L2-scaled,
@@ -1197,7 +1206,7 @@ def _block_row_values(CT, CN, u0, ncols, block, k, hys, cl, eps2, sc, q, T):
             q[m] = np.float32(1.0) / np.sqrt(q[m] + eps2)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _accumulate_block_row(Wb, T, D, q, hys, ncols, nba, bstride, R):
     """Adds one block row's share to the score of the window at every start column: ``D = Wb @ T`` (one matrix
     product: block column m's dot product with each of the ``nba`` weight blocks), scaled by ``q`` under L2-Hys,
@@ -1216,7 +1225,7 @@ def _accumulate_block_row(Wb, T, D, q, hys, ncols, nba, bstride, R):
             R[m] += d[(m + off) % ncols]
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps, flip_r, orient, W, row_w, b,
                    stage1, t1, out):
     """Every row of a scan in one call: the scores of :func:`scan_row` for row ``r`` (``rows[r] = (i0, i1,
@@ -1334,7 +1343,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
                 out[o0 + n] = R[m0] + b
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def hog_scores(S, windows, ncr, nca, block, stride, clip, eps, w, b):
     """Linear scores ``hog_windows(S, windows, …) @ w + b`` (float64 ``(M,)``) without the descriptor matrix: each
     window's cells (:func:`_cells`), and per block its L2 norm from the cells' squared norms, the clipped values'
@@ -1345,7 +1354,7 @@ def hog_scores(S, windows, ncr, nca, block, stride, clip, eps, w, b):
                            np.zeros(windows.shape[0], np.int64), b)
 
 
-@nb.njit(cache=True, nogil=True, fastmath=True)
+@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def hog_scores_rows(S, windows, ncr, nca, block, stride, clip, eps, Wm, widx, b):
     """:func:`hog_scores` with a weight vector per window: window ``m`` is scored with ``Wm[widx[m]]`` (a
     view-blended model's template at each window's viewing coordinate)."""

@@ -210,3 +210,38 @@ def test_colour_gradient_image_equals_colour_gradients_inside_and_leaves_the_bor
     for border in (gx[0], gx[-1], gx[:, 0], gx[:, -1]):
         assert np.all(border == 7.0)
     assert np.abs(rx[1:-1, 1:-1]).sum() > 0
+
+
+def _at_offset(a, off):
+    """A copy of ``a`` whose data starts ``off`` bytes past a 64-byte boundary."""
+    buf = np.empty(a.nbytes + 128, np.uint8)
+    start = (-buf.ctypes.data) % 64 + off
+    b = buf[start:start + a.nbytes].view(a.dtype).reshape(a.shape)
+    b[...] = a
+    return b
+
+
+def test_one_pass_kernels_do_not_depend_on_where_the_arrays_lie():
+    """The same inputs at different memory alignments give the same histogram bit for bit. With the whole
+    fast-math flag set the vectorised loop and its scalar remainder rounded differently and the split moved with
+    the addresses, so results changed from run to run (ram.FASTMATH)."""
+    lat = lattice()
+    rng = np.random.default_rng(5)
+    fr = rng.uniform(0.5, 2.0, len(lat.pix)).astype(np.float32)
+    ft = rng.uniform(0.5, 2.0, len(lat.pix)).astype(np.float32)
+    for img in (donut_image(seed=2).astype(np.float32), colour_donut(seed=3)):
+        inner, start = inner_of(lat, img)
+        arrays = (lat.pix[inner], lat.cosp[inner], lat.sinp[inner], fr[inner], ft[inner])
+        outs = []
+        for off in range(0, 64, 4):
+            S = np.full((lat.nr + 1, lat.na + 1, 9), np.nan)
+            pix, cosp, sinp, a, b = (_at_offset(x, off) for x in arrays)
+            if img.ndim == 3:
+                g = np.zeros(img.shape[:2], np.float32)
+                K.integral_colour_orientations_into(S, _at_offset(img, off), pix, start, cosp, sinp, a, b, 0.0,
+                                                    _at_offset(g, off), _at_offset(g, off))
+            else:
+                K.integral_image_orientations_into(S, _at_offset(img, off), pix, start, cosp, sinp, a, b)
+            outs.append(S)
+        for S in outs[1:]:
+            np.testing.assert_array_equal(S, outs[0])
