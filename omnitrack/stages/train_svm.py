@@ -32,7 +32,13 @@ def calibration_frames(seqs: list[dict], frame_step: int, n: int) -> tuple[list[
     held_out = any(pools)
     if not held_out:
         pools = [sorted(Annotations.load(s["annotations"]).by_frame()) for s in seqs]
-    quota = [0] * len(seqs)
+    return _spread(pools, n), held_out
+
+
+def _spread(pools: list[list[int]], n: int) -> list[list[int]]:
+    """``n`` frames from per-sequence pools: round robin over the sequences for the count each gives, then that
+    many spread evenly over the sequence's pool."""
+    quota = [0] * len(pools)
     left = n
     while left > 0 and any(q < len(pl) for q, pl in zip(quota, pools)):
         for k, pl in enumerate(pools):
@@ -43,7 +49,7 @@ def calibration_frames(seqs: list[dict], frame_step: int, n: int) -> tuple[list[
     for q, pl in zip(quota, pools):
         pick = np.unique(np.round(np.linspace(0, len(pl) - 1, q)).astype(int)) if q else np.zeros(0, int)
         out.append([pl[i] for i in pick])
-    return out, held_out
+    return out
 
 
 def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
@@ -131,15 +137,7 @@ def fit_frames(seqs: list[dict], frame_step: int, n: int) -> list[list[int]]:
     for s in seqs:
         idx = sorted(Annotations.load(s["annotations"]).by_frame())
         pools.append([i for i in idx if i % frame_step == 0])
-    quota = [0] * len(seqs)
-    left = n
-    while left > 0 and any(q < len(pl) for q, pl in zip(quota, pools)):
-        for k, pl in enumerate(pools):
-            if left > 0 and quota[k] < len(pl):
-                quota[k] += 1
-                left -= 1
-    return [[pl[i] for i in np.unique(np.round(np.linspace(0, len(pl) - 1, q)).astype(int))] if q else []
-            for q, pl in zip(quota, pools)]
+    return _spread(pools, n)
 
 
 def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int, min_visibility: float,

@@ -365,3 +365,19 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
     train_svm.run(ws, cfg.replace("train_svm", contour=False), progress=False)
     assert not (mdir / "contour.npz").exists()
     assert json.loads((mdir / "spec.json").read_text()).get("contour") is None
+
+
+def test_contour_fit_frames_are_feature_frames_disjoint_from_the_calibration_frames(tmp_path):
+    from omnitrack.stages.train_svm import calibration_frames, fit_frames
+
+    from .test_platt_frames import _ann
+
+    seqs = [{"annotations": _ann(tmp_path / "a.json", range(30))},
+            {"annotations": _ann(tmp_path / "b.json", range(10))}]
+    fit = fit_frames(seqs, 3, 8)
+    cal, held = calibration_frames(seqs, 3, 8)
+    assert held and sum(map(len, fit)) == 8 and len(fit[1]) == 4  # round robin over the sequences
+    assert all(i % 3 == 0 for f in fit for i in f)  # the frames extract-features read
+    assert fit[0][0] == 0 and fit[0][-1] == 27  # spread over the sequence
+    assert not any(set(f) & set(c) for f, c in zip(fit, cal))
+    assert sum(map(len, fit_frames(seqs, 3, 1000))) == 10 + 4  # capped by the frames there are
