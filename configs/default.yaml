@@ -120,6 +120,7 @@ track:
   seed: 0  # seed of the numpy Generator driving every particle draw
   min_prob: 0.3  # detections with Platt prob below this are ignored
   birth_prob: 0.5  # only detections with prob >= this start / confirm tracks; those in
+  min_track_prob: 0.5  # tracks whose mean posterior over their rows is below this (or below
   n_particles: 200  # particles per person at birth and when tracking is easy
   n_min: 100  # lower bound of the adaptive particle count
   n_max: 1000  # upper bound of the adaptive particle count

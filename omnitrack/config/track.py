@@ -23,6 +23,12 @@ class TrackConfig:
     min_prob: float = 0.3                # detections with Platt prob below this are ignored
     birth_prob: float = 0.5              # only detections with prob >= this start / confirm tracks; those in
                                          # [min_prob, birth_prob) only continue confirmed tracks (ByteTrack 2nd stage)
+    min_track_prob: float = 0.5          # tracks whose mean posterior over their rows is below this (or below
+                                         # birth_prob, if lower) are dropped from the output (0 = off): by their own
+                                         # evidence more likely not a person. make demo, track seeds 0/1/2: MOTA
+                                         # 0.704/0.715/0.709 -> 0.733/0.744/0.738, IDF1 +0.01 (a potted plant's track
+                                         # at mean 0.37 goes); held-out seed-7 split MOTA 0.801 -> 0.799, IDF1
+                                         # 0.842 -> 0.848; WEPDTOF unchanged
     # --- particle filter ------------------------------------------------------------------------------------------
     n_particles: int = 200               # particles per person at birth and when tracking is easy
     n_min: int = 100                     # lower bound of the adaptive particle count
@@ -119,6 +125,8 @@ class TrackConfig:
         def bad(key, value, allowed):
             raise ConfigError(f"track.{key} = {value!r} is not allowed; use {allowed}")
 
+        if not 0.0 <= self.min_track_prob < 1.0:
+            bad("min_track_prob", self.min_track_prob, "a value in [0, 1)")
         if self.tracker not in TRACKERS:
             bad("tracker", self.tracker, " | ".join(TRACKERS))
         if self.adapt_particles not in ADAPT_PARTICLES:

@@ -437,4 +437,16 @@ def refine(tab, detections, cfg, centre, n_frames: int | None = None, identity=N
     return tab
 
 
-__all__ = ["extend_tracks", "merge_fragments", "refine", "resolve_crossings"]
+def drop_weak_tracks(tab, min_mean: float) -> np.ndarray:
+    """``tab`` without the tracks whose mean ``score`` over their rows is below ``min_mean`` (0 or less: all kept).
+    A track's score is the running posterior of its detections, so below 0.5 its own evidence says it is more
+    likely not a person: a stationary clutter object found frame after frame at a middling posterior."""
+    tab = np.asarray(tab)
+    if min_mean <= 0 or not len(tab):
+        return tab
+    ids, inv = np.unique(tab["track_id"], return_inverse=True)
+    mean = np.bincount(inv, weights=tab["score"]) / np.bincount(inv)
+    return tab[mean[inv] >= min_mean]
+
+
+__all__ = ["drop_weak_tracks", "extend_tracks", "merge_fragments", "refine", "resolve_crossings"]

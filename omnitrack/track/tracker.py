@@ -304,7 +304,16 @@ class _Manager:
         for f in frames:
             lo, hi = np.searchsorted(fr, f, "left"), np.searchsorted(fr, f, "right")
             self.step(int(f), allbox[lo:hi], det["prob"][lo:hi])
-        return self.table()
+        return self.finish(self.table(), det, frames)
+
+    def finish(self, tab: np.ndarray, detections: np.ndarray, frames) -> np.ndarray:
+        """The output table from the forward pass's: tracks whose mean score (the running detection posterior)
+        is below ``min_track_prob`` — or ``birth_prob`` when that is lower: a lower birth threshold accepts weaker
+        tracks — are dropped (:func:`omnitrack.track.offline.drop_weak_tracks`)."""
+        from .offline import drop_weak_tracks
+
+        cfg = self.cfg
+        return drop_weak_tracks(tab, min(float(getattr(cfg, "min_track_prob", 0.0)), float(cfg.birth_prob)))
 
     def table(self) -> np.ndarray:
         rows = sorted(self._rows, key=lambda r: (r[0], r[1]))
@@ -473,7 +482,10 @@ class PolarTracker(_Manager):
         (``merge_*``)."""
         if frames is not None and not isinstance(frames, range):
             frames = list(frames)  # iterated twice
-        tab = super().run(detections, frames)
+        return super().run(detections, frames)
+
+    def finish(self, tab: np.ndarray, detections: np.ndarray, frames) -> np.ndarray:
+        """The offline refinement, then the weak-track rule of :meth:`_Manager.finish` on the refined tracks."""
         cfg = self.cfg
         if cfg.extend_tracks or cfg.merge_fragments or cfg.resolve_crossings or cfg.seed_min_hits > 0:
             from .offline import refine
@@ -482,7 +494,7 @@ class PolarTracker(_Manager):
             det = det[det["prob"] >= min(cfg.min_prob, cfg.extend_min_prob)] if len(det) else det
             n = (max(frames) + 1) if frames is not None and len(frames) else None
             tab = refine(tab, det, cfg, self.centre, n, identity=self.identity)
-        return tab
+        return super().finish(tab, detections, frames)
 
     def observe(self, frame: int) -> None:
         """Score every particle window of every track with the appearance term, in one call when it has ``batch``

@@ -118,3 +118,35 @@ def test_appearance_seen_one_leaves_matched_updates_to_the_detections():
     c = track_sequence(det, dataclasses.replace(cfg, appearance_seen=0.5), CENTRE, frames=range(20),
                        rng=np.random.default_rng(0), appearance=_Constant())
     assert not np.array_equal(a["theta"], c["theta"])  # ... but it is below 1
+
+
+@pytest.mark.parametrize("tracker", ["polar-pf", "kalman-xy"])
+def test_tracks_whose_own_posterior_says_not_a_person_are_dropped(tracker):
+    """A walker at 0.9 and a static clutter object whose detections alternate 0.55 / 0.35 (enough to be born and
+    kept, mean running posterior below 0.5): min_track_prob 0.5 outputs the walker only; 0 outputs both."""
+    walker = _walker(range(40), lambda f: 0.9)
+    clutter = [(f, 4.0, 300.0, 0.55 if f % 2 == 0 else 0.35) for f in range(40)]
+    det = _dets(walker + clutter)
+    det = det[np.argsort(det["frame"], kind="stable")]
+    base = TrackConfig(tracker=tracker, min_prob=0.3, birth_prob=0.5, birth_misses=2)
+    both = track_sequence(det, dataclasses.replace(base, min_track_prob=0.0), CENTRE, frames=range(40),
+                          rng=np.random.default_rng(0))
+    assert len(np.unique(both["track_id"])) == 2
+    means = {t: both["score"][both["track_id"] == t].mean() for t in np.unique(both["track_id"])}
+    assert min(means.values()) < 0.5 < max(means.values())
+    one = track_sequence(det, base, CENTRE, frames=range(40), rng=np.random.default_rng(0))
+    keep = max(means, key=means.get)
+    np.testing.assert_array_equal(one, both[both["track_id"] == keep])
+    with pytest.raises(ConfigError, match="min_track_prob"):
+        TrackConfig(min_track_prob=1.0)
+
+
+def test_drop_weak_tracks_by_mean_score():
+    from omnitrack.io.tables import TRACK_DTYPE
+    from omnitrack.track.offline import drop_weak_tracks
+
+    tab = np.zeros(6, dtype=TRACK_DTYPE)
+    tab["track_id"] = [1, 1, 2, 2, 2, 3]
+    tab["score"] = [0.2, 0.7, 0.6, 0.5, 0.4, 0.5]  # means 0.45, 0.5, 0.5
+    assert drop_weak_tracks(tab, 0.5)["track_id"].tolist() == [2, 2, 2, 3]
+    assert len(drop_weak_tracks(tab, 0.0)) == 6 and len(drop_weak_tracks(tab[:0], 0.5)) == 0
