@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import importlib
 import logging
-import os
 import sys
 import time
 from pathlib import Path
@@ -19,7 +18,7 @@ from pathlib import Path
 import click
 
 from . import __version__
-from .errors import EXIT_DATA, EXIT_USAGE, ConfigError, OmnitrackError, UsageError
+from .errors import EXIT_DATA, EXIT_USAGE, OmnitrackError, UsageError
 
 log = logging.getLogger("omnitrack")
 

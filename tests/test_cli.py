@@ -20,7 +20,7 @@ def run(argv, capsys):
 def test_stage_help_shows_an_example(stage, capsys):
     code, out, err = run([stage, "--help"], capsys)
     assert code == 0
-    assert "Example" in out and f"omnitrack" in out and stage in out
+    assert "Example" in out and "omnitrack" in out and stage in out
 
 
 def test_top_help_lists_every_stage(capsys):

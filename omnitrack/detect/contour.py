@@ -99,8 +99,6 @@ def edge_frame(img, params: ContourParams = ContourParams()) -> EdgeFrame:
     """Canny edges (adaptive thresholds), their exact Euclidean distance transform and orientation channel."""
     import cv2
 
-    from ..kernels import chamfer as KC
-
     g = _to_u8_gray(img)
     gx = cv2.Sobel(g, cv2.CV_16S, 1, 0, ksize=3)
     gy = cv2.Sobel(g, cv2.CV_16S, 0, 1, ksize=3)

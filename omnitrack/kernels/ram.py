@@ -965,51 +965,14 @@ def _acc_vote(acc, pos, mag, k):
 
 # ------------------------------------------------------------------------------- the whole scan in one call
 @nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
-def _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN):
-    """Every cell of one scan row, bin planes with the columns contiguous: ``CT[uu, c, m]`` for cell row ``uu``,
-    bin ``c`` (reflected on a radial flip), cell column ``m < ncols``, then ``block + span`` wrap copies of the
-    first columns, and the cells' squared norms ``CN[uu, m]`` (same wrap). Ring boundary ``u`` (``bnd[u]``) is read
-    once at the column edges, bin-major, and shared by the two cell rows it separates (``BB``: two ``(k, ncols +
-    1)`` float64 buffers); each cell is ``float32((S[b1, e1] − S[b0, e1]) − (S[b1, e0] − S[b0, e0]))``, the
-    arithmetic of :func:`scan_row`'s cells."""
-    z = bnd[0]
-    pv = BB[0]
-    for m in range(ncols + 1):
-        e = edges[m]
-        for c in range(k):
-            pv[c, m] = S[z, e, c]
-    for u in range(ncr):
-        uu = ncr - 1 - u if flip_r else u
-        z = bnd[u + 1]
-        prev = BB[u % 2]
-        cur = BB[(u + 1) % 2]
-        for m in range(ncols + 1):  # the next boundary (the one read of S per boundary and edge)
-            e = edges[m]
-            for c in range(k):
-                cur[c, m] = S[z, e, c]
-        nrm = CN[uu]
-        for m in range(ncols):
-            nrm[m] = 0.0
-        for c in range(k):
-            cc = cur[c]
-            pc = prev[c]
-            for m in range(ncols + 1):  # the band between the two boundaries, in place of the previous one
-                pc[m] = cc[m] - pc[m]
-            row = CT[uu, k - 1 - c if refl else c]
-            for m in range(ncols):
-                v = np.float32(pc[m + 1] - pc[m])
-                row[m] = v
-                nrm[m] += v * v
-        for i in range(block + span):
-            mm = i % ncols
-            for c in range(k):
-                CT[uu, c, ncols + i] = CT[uu, c, mm]
-            nrm[ncols + i] = nrm[mm]
-
-
-@nb.njit(cache=True, nogil=True, fastmath=FASTMATH)
 def _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN, sel):
-    """:func:`_row_cells` for the cell rows ``uu`` with ``sel[uu]`` only (each boundary read at most once)."""
+    """The cells of one scan row at the cell rows ``uu`` with ``sel[uu]`` (all of them for the full scan), bin
+    planes with the columns contiguous: ``CT[uu, c, m]`` for cell row ``uu``, bin ``c`` (reflected on a radial
+    flip), cell column ``m < ncols``, then ``block + span`` wrap copies of the first columns, and the cells' squared
+    norms ``CN[uu, m]`` (same wrap). Ring boundary ``u`` (``bnd[u]``) is read at most once at the column edges,
+    bin-major, and shared by the two cell rows it separates (``BB``: two ``(k, ncols + 1)`` float64 buffers); each
+    cell is ``float32((S[b1, e1] − S[b0, e1]) − (S[b1, e0] − S[b0, e0]))``, the arithmetic of :func:`scan_row`'s
+    cells."""
     have = -1  # the reading-order boundary whose band BB[have % 2] holds
     for u in range(ncr):
         uu = ncr - 1 - u if flip_r else u
@@ -1234,7 +1197,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     a view-blended model's template at each row's viewing coordinate).
 
     Laid out for the vector unit: a row's cells are formed once, bin plane by bin plane with the columns
-    contiguous (:func:`_row_cells`); each block row's normalised blocks at every block column likewise
+    contiguous (:func:`_row_cells_sel`); each block row's normalised blocks at every block column likewise
     (:func:`_block_row_values`); their dot products with the weights are one matrix product per block row, and a
     window's score is a sum of shifted rows of it (:func:`_accumulate_block_row`). So the work is per column,
     not per window: the window at every start column is scored, and ``out`` takes those at ``starts``.
@@ -1286,6 +1249,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
     cl = np.float32(clip)
     hys = clip < 1.0
     need1 = np.zeros(ncr, np.bool_)  # the cell rows of the stage-1 block rows
+    allrows = np.ones(ncr, np.bool_)
     for t in range(stage1.shape[0]):
         for du in range(block):
             need1[stage1[t] * bstride + du] = True
@@ -1312,7 +1276,7 @@ def scan_rows_into(S, rows, offsets, starts, ncr, nca, block, bstride, clip, eps
                          order_br, n1, nbr, nba, blen, hys, cl, eps2, sc, q, R, b, t1, starts[o0:o0 + nw],
                          out[o0:o0 + nw], cmark, bmark, pos)
             continue
-        _row_cells(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN)
+        _row_cells_sel(S, edges, bnd, ncols, ncr, k, block, span, flip_r, refl, BB, CT, CN, allrows)
         for m in range(ncols):
             R[m] = 0.0
         T = np.empty((blen, ncols), np.float32)

@@ -52,39 +52,28 @@ def _spread(pools: list[list[int]], n: int) -> list[list[int]]:
     return out
 
 
-def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
-                iou_min: float = CALIBRATION_IOU) -> dict:
-    """Refit ``model``'s Platt sigmoid (in place) on whole frames: scan ``n_frames`` held-out training frames
-    (:func:`calibration_frames`) with detect's scanner (config section ``dcfg``, threshold at its ``floor_prob`` so
-    every post-NMS detection counts), label the detections against the annotations (sector IoU ≥ ``iou_min``,
-    people below ``min_visibility`` ignored) and fit (decision value, matched). Returns the record for spec.json:
-    both fits and the frame-level operating point at p ≥ 0.5 under each."""
+def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]], min_visibility: float,
+                 iou_min: float = CALIBRATION_IOU):
+    """Scan the picked frames of each training sequence with detect's scanner (config section ``dcfg``, threshold
+    at its ``floor_prob`` so every post-NMS detection counts; no contour stage) and label the detections against
+    the annotations. Yields ``(sequence index, camera, frame, boxes, decision values, labels, people, visibility)``."""
     import dataclasses
-    import time
 
     from .. import camera as camera_mod
     from ..detect.model import Detector, build
-    from ..detect.svm import IGNORED, MATCHED, fit_platt_frames, label_detections, operating_point
+    from ..detect.svm import label_detections
     from ..features.sampling import gray_of
     from ..io.annotations import Annotations
     from ..io.frames import open_source
 
-    t0 = time.perf_counter()
-    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
-    if missing:
-        raise InputDataError(f"the frame-level Platt fit needs the training frames, but {', '.join(missing)} are "
-                             f"gone from {doc['dataset']}; restore the dataset or set train_svm.calibration_frames: 0")
-    step = int(doc["params"].get("frame_step", 1))
-    picks, held_out = calibration_frames(seqs, step, n_frames)
     floor = float(getattr(dcfg, "floor_prob", 0.01))
     dcfg = dataclasses.replace(dcfg, threshold=floor)
     det = Detector(Path("."), model, doc, "")
-    fs, labs, used = [], [], {}
-    n_people = 0
-    for s, frames in zip(seqs, picks):
+    for k, (s, frames) in enumerate(zip(seqs, picks)):
         if not frames:
             continue
-        scanner = build(det, camera_mod.load(s["camera"]), dcfg)
+        cam = camera_mod.load(s["camera"])
+        scanner = build(det, cam, dcfg, contour=False)
         by_frame = Annotations.load(s["annotations"]).by_frame()
         want = set(frames)
         for fr in open_source(s["source"]).frames(stop=max(frames) + 1):
@@ -94,10 +83,36 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
             fa = by_frame[fr.index]
             people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
             vis = np.array([q.visibility for q in fa.people], float)
-            fs.append(np.asarray(f, float))
-            labs.append(label_detections(boxes, f, people, vis, iou_min=iou_min, min_visibility=min_visibility))
-            n_people += int(np.sum(vis >= min_visibility))
-        used[s["name"]] = frames
+            lab = label_detections(boxes, f, people, vis, iou_min=iou_min, min_visibility=min_visibility)
+            yield k, cam, fr, boxes, np.asarray(f, float), lab, people, vis
+
+
+def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
+                iou_min: float = CALIBRATION_IOU) -> dict:
+    """Refit ``model``'s Platt sigmoid (in place) on whole frames: scan ``n_frames`` held-out training frames
+    (:func:`calibration_frames`) with detect's scanner (config section ``dcfg``, threshold at its ``floor_prob`` so
+    every post-NMS detection counts), label the detections against the annotations (sector IoU ≥ ``iou_min``,
+    people below ``min_visibility`` ignored) and fit (decision value, matched). Returns the record for spec.json:
+    both fits and the frame-level operating point at p ≥ 0.5 under each."""
+    import time
+
+    from ..detect.svm import IGNORED, MATCHED, fit_platt_frames, operating_point
+
+    t0 = time.perf_counter()
+    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
+    if missing:
+        raise InputDataError(f"the frame-level Platt fit needs the training frames, but {', '.join(missing)} are "
+                             f"gone from {doc['dataset']}; restore the dataset or set train_svm.calibration_frames: 0")
+    step = int(doc["params"].get("frame_step", 1))
+    picks, held_out = calibration_frames(seqs, step, n_frames)
+    floor = float(getattr(dcfg, "floor_prob", 0.01))
+    fs, labs = [], []
+    used = {s["name"]: frames for s, frames in zip(seqs, picks) if frames}
+    n_people = 0
+    for _, _, _, _, f, lab, _, vis in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility, iou_min):
+        fs.append(f)
+        labs.append(lab)
+        n_people += int(np.sum(vis >= min_visibility))
     f = np.concatenate(fs) if fs else np.zeros(0)
     lab = np.concatenate(labs) if labs else np.zeros(0, np.int8)
     window = {"A": float(model.A), "B": float(model.B)}
@@ -149,17 +164,12 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
     sequences the two sets are alternate sequences. Returns ``(ContourModel or
     None, record for spec.json)``; None with the reason when the frames do not support a fit or the combined
     posterior does not rank the held-out detections better than the SVM's."""
-    import dataclasses
     import time
 
-    from .. import camera as camera_mod
     from ..detect import contour as C
-    from ..detect.model import Detector, build
-    from ..detect.svm import FALSE, IGNORED, MATCHED, label_detections, operating_point
+    from ..detect.svm import FALSE, IGNORED, MATCHED, operating_point
     from ..evaluate.matching import polar_iou
     from ..features.sampling import gray_of
-    from ..io.annotations import Annotations
-    from ..io.frames import open_source
 
     t0 = time.perf_counter()
     params = C.ContourParams()
@@ -181,29 +191,14 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
         fit_picks[i] = fp
     for i, cp in zip(cal_seqs, cal_sub):
         cal_picks[i] = cp
-    floor = float(getattr(dcfg, "floor_prob", 0.01))
-    det = Detector(Path("."), model, doc, "")
     rng = np.random.default_rng(seed)
     items = {"fit": [], "cal": []}
-    for s, fp, cp in zip(seqs, fit_picks, cal_picks):
-        want = {**{i: "fit" for i in fp}, **{i: "cal" for i in cp}}
-        if not want:
-            continue
-        cam = camera_mod.load(s["camera"])
-        scanner = build(det, cam, dataclasses.replace(dcfg, threshold=floor), contour=False)
-        flip = getattr(cam, "mount", "ceiling") == "floor"
-        by_frame = Annotations.load(s["annotations"]).by_frame()
-        for fr in open_source(s["source"]).frames(stop=max(want) + 1):
-            if fr.index not in want:
-                continue
-            boxes, f, _ = scanner.detect(gray_of(fr.image, getattr(getattr(scanner, "ex", None), "spec", None)))
-            fa = by_frame[fr.index]
-            ppl = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
-            vis = np.array([q.visibility for q in fa.people], float)
-            lab = label_detections(boxes, f, ppl, vis, iou_min=CALIBRATION_IOU, min_visibility=min_visibility)
-            items[want[fr.index]].append({"gray": C._to_u8_gray(gray_of(fr.image)), "centre": cam.centre,
-                                          "flip": flip, "boxes": boxes, "f": np.asarray(f, float), "lab": lab,
-                                          "ppl": ppl, "vis": vis})
+    kind = [{**{i: "fit" for i in fp}, **{i: "cal" for i in cp}} for fp, cp in zip(fit_picks, cal_picks)]
+    picks = [sorted(kd) for kd in kind]
+    for k, cam, fr, boxes, f, lab, ppl, vis in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility):
+        items[kind[k][fr.index]].append({"gray": C._to_u8_gray(gray_of(fr.image)), "centre": cam.centre,
+                                         "flip": getattr(cam, "mount", "ceiling") == "floor", "boxes": boxes,
+                                         "f": f, "lab": lab, "ppl": ppl, "vis": vis})
     fit, cal = items["fit"], items["cal"]
     for it in fit:  # the person and background boxes of each fit frame
         pos = np.concatenate([it["ppl"][it["vis"] >= min_visibility], it["boxes"][it["lab"] == MATCHED]])

@@ -47,7 +47,6 @@ def seam_switches(gt, tr, centre, kind: str = "polar", max_angle_deg: float = 10
     theta_all = gt.boxes_as("polar", centre)[:, 0] if len(gt) else np.zeros(0)
     keep_all = ~(gt.ignore | (gt.visibility < min_visibility))
     goff = np.searchsorted(gt.frame, np.arange(T + 1))
-    toff = np.searchsorted(tr.frame, np.arange(T + 1))
     ug = np.unique(np.concatenate([gt.ids[goff[f]:goff[f + 1]][keep_all[goff[f]:goff[f + 1]]] for f in range(T)])) \
         if T and len(gt) else np.zeros(0, int)
     ut = np.unique(tr.ids) if len(tr) else np.zeros(0, int)

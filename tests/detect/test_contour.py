@@ -304,23 +304,16 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
     import json
 
     from omnitrack import camera as camera_mod
-    from omnitrack.config import load as load_config
     from omnitrack.detect.model import Detector, build
     from omnitrack.detect.scan import RamDetector
     from omnitrack.features.dataset import read_dataset
     from omnitrack.features.sampling import gray_of
     from omnitrack.io.frames import open_source
-    from omnitrack.stages import extract_features, synth, train_svm
-    from omnitrack.workspace import Workspace
+    from omnitrack.stages import train_svm
 
-    ws_dir = tmp_path / "ws"
-    ws_dir.mkdir()
-    (ws_dir / "config.yaml").write_text(TINY)
-    data = tmp_path / "data"
-    ws = Workspace(ws_dir)
-    cfg = load_config(ws_dir / "config.yaml")
-    synth.run(ws, cfg, data, preset="demo", progress=False)
-    extract_features.run(ws, cfg, data, progress=False)
+    from .test_platt_frames import tiny_workspace
+
+    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, TINY)
     train_svm.run(ws, cfg, progress=False)
     mdir = ws_dir / "models" / "ram-hog"
     rec = json.loads((mdir / "spec.json").read_text())["contour"]

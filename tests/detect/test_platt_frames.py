@@ -99,21 +99,30 @@ detect:
 """
 
 
-def test_train_svm_frame_refit_lowers_false_positive_posterior(tmp_path):
-    """On whole held-out training frames, the window-sample posterior puts the scan's false positives far too
-    high; after the refit they score lower and the precision at p >= 0.5 does not drop."""
+def tiny_workspace(tmp_path, config_text: str):
+    """A workspace with ``config_text`` as its config, a synthetic dataset and its features: ``(ws, ws_dir, cfg,
+    data)`` ready for train-svm."""
     from omnitrack.config import load as load_config
-    from omnitrack.stages import extract_features, synth, train_svm
+    from omnitrack.stages import extract_features, synth
     from omnitrack.workspace import Workspace
 
     ws_dir = tmp_path / "ws"
     ws_dir.mkdir()
-    (ws_dir / "config.yaml").write_text(CFG)
+    (ws_dir / "config.yaml").write_text(config_text)
     data = tmp_path / "data"
     ws = Workspace(ws_dir)
     cfg = load_config(ws_dir / "config.yaml")
     synth.run(ws, cfg, data, preset="demo", progress=False)
     extract_features.run(ws, cfg, data, progress=False)
+    return ws, ws_dir, cfg, data
+
+
+def test_train_svm_frame_refit_lowers_false_positive_posterior(tmp_path):
+    """On whole held-out training frames, the window-sample posterior puts the scan's false positives far too
+    high; after the refit they score lower and the precision at p >= 0.5 does not drop."""
+    from omnitrack.stages import train_svm
+
+    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, CFG)
     cfg = cfg.replace("train_svm", calibration_frames=12)
     train_svm.run(ws, cfg, progress=False)
     spec = json.loads((ws_dir / "models" / "ram-hog" / "spec.json").read_text())
