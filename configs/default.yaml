@@ -89,6 +89,9 @@ train_svm:  # Linear SVM with C by cross-validation, hard-negative mining and a 
   calibration_frames: 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
   contour: false  # learn the spatial-contour GMM stage (thesis §7; omnitrack.detect.contour) that re-scores the detections: contour fragments matched by oriented chamfer matching, per-fragment person/background GMMs, combined with the SVM score on held-out training sequences, kept only when it ranks their detections better. Off by default: on make demo's test split it lifts AP50 0.802 → 0.810 and LAMR 0.417 → 0.383, but its posterior is too liberal on the sparse test rooms (precision at p ≥ 0.5 0.896 → 0.814) and tracking suffers (MOTA 0.662 → 0.544, IDF1 0.717 → 0.667); on a second held-out split (demo rig, seed 7) AP50 0.838 → 0.839, precision 0.938 → 0.844, MOTA 0.801 → 0.644
   contour_frames: 48  # training frames the contour fragments and GMMs are fitted on
+  box_regression: true  # learn a box regression (omnitrack.detect.boxreg): a ridge map from a detection's descriptor to the correction of its polar box (mid-angle, width, inner and outer radius), fitted on jittered annotated people and the scanner's own detections of training frames, penalty by held-out IoU over sequences
+  box_regression_frames: 150  # training frames the box regression samples (the frames extract-features read)
+  box_jitter: 12  # random perturbations of each annotated person per frame for the box regression
   seed: 0  # seed of every random draw of this stage
 
 detect:  # The polar sliding-window scan, threshold and polar non-maximum suppression.
@@ -107,6 +110,7 @@ detect:  # The polar sliding-window scan, threshold and polar non-maximum suppre
   width_search: [0.8, 0.9, 1.0, 1.1, 1.25]  # after NMS each detection's width is re-scored at these factors
   shift_search: [-0.1, 0.0, 0.1]  # ... jointly with centre shifts of these fractions of its width
   contour: true  # re-score the detections with the model's contour stage (train_svm.contour) when it has one: the posterior becomes the held-out logistic combination of the SVM score and the contour fragments' GMM likelihood ratio
+  box_regression: true  # correct each detection's box with the model's box regression (train_svm.box_regression) when it has one
   cascade: true  # the model's stage-1 rejection rule, when it carries one (a second decision rule, not only a speed-up: off, the demo recipe's held-out AP50 falls 0.795 → 0.686)
   floor_prob: 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last (0.003 alone: held-out demo-rig AP50 0.673 → 0.715 but MOTA 0.535 → 0.517, IDF1 0.659 → 0.629; why the extra candidates cost tracking is not yet understood)
   contain_frac: 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)

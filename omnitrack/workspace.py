@@ -49,6 +49,7 @@ FORMATS: dict[str, int] = {
     "omnitrack-boards": 1,
     "omnitrack-config": 1,
     "omnitrack-contour": 1,
+    "omnitrack-boxreg": 1,
 }
 _ACCEPTED: dict[str, frozenset[int]] = {k: frozenset({v}) for k, v in FORMATS.items()}
 

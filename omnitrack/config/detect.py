@@ -30,6 +30,7 @@ class DetectConfig:
     width_search: tuple[float, ...] = (0.8, 0.9, 1.0, 1.1, 1.25)  # after NMS each detection's width is re-scored at these factors
     shift_search: tuple[float, ...] = (-0.1, 0.0, 0.1)  # ... jointly with centre shifts of these fractions of its width
     contour: bool = True  # re-score the detections with the model's contour stage (train_svm.contour) when it has one: the posterior becomes the held-out logistic combination of the SVM score and the contour fragments' GMM likelihood ratio
+    box_regression: bool = True  # correct each detection's box with the model's box regression (train_svm.box_regression) when it has one
     cascade: bool = True  # the model's stage-1 rejection rule, when it carries one (a second decision rule, not only a speed-up: off, the demo recipe's held-out AP50 falls 0.795 → 0.686)
     floor_prob: float = 0.01  # NMS and the local search run on every candidate above this posterior, the threshold last (0.003 alone: held-out demo-rig AP50 0.673 → 0.715 but MOTA 0.535 → 0.517, IDF1 0.659 → 0.629; why the extra candidates cost tracking is not yet understood)
     contain_frac: float = 0.7  # a box whose centre lies in a stronger box and has more than this share inside it is a duplicate (>= 1: off)

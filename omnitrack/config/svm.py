@@ -24,6 +24,9 @@ class SvmConfig:
     calibration_frames: int = 36  # whole held-out training frames the final Platt sigmoid is refitted on (0 = keep the window fit)
     contour: bool = False  # learn the spatial-contour GMM stage (thesis §7; omnitrack.detect.contour) that re-scores the detections: contour fragments matched by oriented chamfer matching, per-fragment person/background GMMs, combined with the SVM score on held-out training sequences, kept only when it ranks their detections better. Off by default: on make demo's test split it lifts AP50 0.802 → 0.810 and LAMR 0.417 → 0.383, but its posterior is too liberal on the sparse test rooms (precision at p ≥ 0.5 0.896 → 0.814) and tracking suffers (MOTA 0.662 → 0.544, IDF1 0.717 → 0.667); on a second held-out split (demo rig, seed 7) AP50 0.838 → 0.839, precision 0.938 → 0.844, MOTA 0.801 → 0.644
     contour_frames: int = 48  # training frames the contour fragments and GMMs are fitted on
+    box_regression: bool = True  # learn a box regression (omnitrack.detect.boxreg): a ridge map from a detection's descriptor to the correction of its polar box (mid-angle, width, inner and outer radius), fitted on jittered annotated people and the scanner's own detections of training frames, penalty by held-out IoU over sequences
+    box_regression_frames: int = 150  # training frames the box regression samples (the frames extract-features read)
+    box_jitter: int = 12  # random perturbations of each annotated person per frame for the box regression
     seed: int = 0  # seed of every random draw of this stage
 
     def __post_init__(self):
@@ -35,6 +38,9 @@ class SvmConfig:
             raise ConfigError(f"config key 'train_svm.cv_groups': {self.cv_groups!r} must be sequence or none")
         if self.calibration_frames < 0:
             raise ConfigError(f"config key 'train_svm.calibration_frames': {self.calibration_frames} must be >= 0")
+        if self.box_regression_frames < 1 or self.box_jitter < 1:
+            raise ConfigError(f"config keys 'train_svm.box_regression_frames' / 'train_svm.box_jitter': "
+                              f"{self.box_regression_frames} / {self.box_jitter} must be >= 1")
         if self.contour_frames < 1:
             raise ConfigError(f"config key 'train_svm.contour_frames': {self.contour_frames} must be >= 1")
         if not 0.0 < self.platt_holdout < 0.9:

@@ -22,6 +22,7 @@ class Detector:
     spec_doc: dict
     digest: str
     contour: object = None  # the contour stage (omnitrack.detect.contour.ContourModel) when the model has one
+    boxreg: object = None  # the box regression (omnitrack.detect.boxreg.BoxRegressor) when the model has one
 
     @property
     def method(self) -> str:
@@ -67,7 +68,18 @@ class Detector:
 
             contour = ContourModel.load(cpath)
             parts.append(digest_file(cpath))
-        return cls(path, model, doc, digest_obj(parts), contour)
+        boxreg = None
+        bpath = path / "boxreg.npz"
+        if bpath.exists():
+            from .boxreg import BoxRegressor
+
+            boxreg = BoxRegressor.load(bpath)
+            if boxreg.spec_digest != want or boxreg.dim != model.dim:
+                raise ArtefactError(f"{bpath}: the box regression was fitted on other features (spec digest "
+                                    f"{boxreg.spec_digest}, {boxreg.dim} dimensions) than the SVM ({want}, "
+                                    f"{model.dim}); retrain with omnitrack train-svm")
+            parts.append(digest_file(bpath))
+        return cls(path, model, doc, digest_obj(parts), contour, boxreg)
 
     def posterior(self, extractor, S, boxes):
         """``(K,)`` Platt posterior of person polar boxes on integral histogram ``S`` (see :func:`posterior`)."""
@@ -156,6 +168,7 @@ def build(det: Detector, cam, dcfg, *, scan: dict | None = None, contour: bool |
                        threshold=dcfg.threshold, nms_iou=dcfg.nms_iou, aspects=sc["angular_factors"],
                        refine_iou=sc["refine_iou"], cascade=bool(sc["cascade"]),
                        width_search=tuple(sc["width_search"]), shift_search=tuple(sc["shift_search"]),
+                       boxreg=det.boxreg if bool(getattr(dcfg, "box_regression", True)) else None,
                        **_suppression_settings(dcfg, scan))
 
 

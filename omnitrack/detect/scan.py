@@ -198,8 +198,9 @@ class RamDetector:
                  aspects=(1.0,), refine_iou: float = 0.0, cascade: bool = True, width_search=(),
                  shift_search=(), floor_prob: float = 0.01, contain_frac: float = 0.7,
                  radial_dup_frac: float = 0.3, radial_search=(-0.1, 0.0, 0.1), height_search=(),
-                 radial_margin: float = 0.5):
+                 radial_margin: float = 0.5, boxreg=None):
         self.ex = extractor
+        self.boxreg = boxreg
         self.model = model
         sp = extractor.spec
         self.rows, self.windows, self.row_of, _ = extractor.scan_rows(
@@ -399,7 +400,8 @@ class RamDetector:
         """:meth:`detect` after the scan: the detections of the window scores ``f`` of the frame whose integral
         histogram the extractor holds (the last one :meth:`scores` ran on). ``timings`` gets ``nms`` (all of it)
         and its parts ``post.nms`` (floor + polar NMS + refinement), ``post.local`` (width / shift search),
-        ``post.radial`` (radial search) and ``post.suppress`` (threshold + duplicate suppression)."""
+        ``post.radial`` (radial search), ``post.boxreg`` (box regression) and ``post.suppress`` (threshold +
+        duplicate suppression)."""
         t0 = time.perf_counter()
         sel = np.nonzero(f >= self.f_floor)[0]
         k = nms(self.boxes[sel], f[sel], self.nms_iou)
@@ -414,6 +416,14 @@ class RamDetector:
         t2 = time.perf_counter()
         if (self.radial_search or self.height_search) and len(boxes):
             boxes, fk = self.radial_local_search(self.ex._S, boxes, fk)
+        t2b = time.perf_counter()
+        if self.boxreg is not None and len(boxes):
+            boxes = self.boxreg.refine(boxes, self.ex.describe(self.ex._S, boxes))
+            ann = getattr(self.ex.sizes, "annulus", None)
+            if ann is not None:
+                from ..features.sizes import clip_boxes
+
+                boxes = clip_boxes(boxes, ann)
         t3 = time.perf_counter()
         # the threshold first (suppression is by stronger boxes only, so this does not change the survivors)
         above = fk >= self.f_min
@@ -424,6 +434,6 @@ class RamDetector:
         if timings is not None:
             t4 = time.perf_counter()
             for key, dt in (("nms", t4 - t0), ("post.nms", t1 - t0), ("post.local", t2 - t1),
-                            ("post.radial", t3 - t2), ("post.suppress", t4 - t3)):
+                            ("post.radial", t2b - t2), ("post.boxreg", t3 - t2b), ("post.suppress", t4 - t3)):
                 timings[key] = timings.get(key, 0.0) + dt
         return boxes, fk, self.model.prob(fk)

@@ -53,10 +53,11 @@ def _spread(pools: list[list[int]], n: int) -> list[list[int]]:
 
 
 def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]], min_visibility: float,
-                 iou_min: float = CALIBRATION_IOU):
+                 iou_min: float = CALIBRATION_IOU, boxreg=None):
     """Scan the picked frames of each training sequence with detect's scanner (config section ``dcfg``, threshold
-    at its ``floor_prob`` so every post-NMS detection counts; no contour stage) and label the detections against
-    the annotations. Yields ``(sequence index, camera, frame, boxes, decision values, labels, people, visibility)``."""
+    at its ``floor_prob`` so every post-NMS detection counts; no contour stage; the box regression ``boxreg``
+    when given) and label the detections against the annotations. Yields ``(sequence index, camera, frame, boxes,
+    decision values, labels, people, visibility, scanner)`` (the scanner holds the frame's integral histogram)."""
     import dataclasses
 
     from .. import camera as camera_mod
@@ -68,7 +69,7 @@ def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]
 
     floor = float(getattr(dcfg, "floor_prob", 0.01))
     dcfg = dataclasses.replace(dcfg, threshold=floor)
-    det = Detector(Path("."), model, doc, "")
+    det = Detector(Path("."), model, doc, "", None, boxreg)
     for k, (s, frames) in enumerate(zip(seqs, picks)):
         if not frames:
             continue
@@ -84,11 +85,11 @@ def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]
             people = np.array([q.polar for q in fa.people], float).reshape(-1, 4)
             vis = np.array([q.visibility for q in fa.people], float)
             lab = label_detections(boxes, f, people, vis, iou_min=iou_min, min_visibility=min_visibility)
-            yield k, cam, fr, boxes, np.asarray(f, float), lab, people, vis
+            yield k, cam, fr, boxes, np.asarray(f, float), lab, people, vis, scanner
 
 
 def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
-                iou_min: float = CALIBRATION_IOU) -> dict:
+                iou_min: float = CALIBRATION_IOU, boxreg=None) -> dict:
     """Refit ``model``'s Platt sigmoid (in place) on whole frames: scan ``n_frames`` held-out training frames
     (:func:`calibration_frames`) with detect's scanner (config section ``dcfg``, threshold at its ``floor_prob`` so
     every post-NMS detection counts), label the detections against the annotations (sector IoU ≥ ``iou_min``,
@@ -109,7 +110,8 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     fs, labs = [], []
     used = {s["name"]: frames for s, frames in zip(seqs, picks) if frames}
     n_people = 0
-    for _, _, _, _, f, lab, _, vis in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility, iou_min):
+    for _, _, _, _, f, lab, _, vis, _ in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility, iou_min,
+                                                      boxreg):
         fs.append(f)
         labs.append(lab)
         n_people += int(np.sum(vis >= min_visibility))
@@ -156,7 +158,7 @@ def fit_frames(seqs: list[dict], frame_step: int, n: int) -> list[list[int]]:
 
 
 def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int, min_visibility: float,
-                seed: int, n_random: int = 8):
+                seed: int, n_random: int = 8, boxreg=None):
     """Learn the contour stage of a model (:mod:`omnitrack.detect.contour`): fragments and GMMs on ``n_fit``
     training frames (:func:`fit_frames`: the people there, the scan's false detections and ``n_random`` boxes per
     frame at random azimuths away from people), then the logistic combination with the SVM decision value on the
@@ -195,7 +197,8 @@ def fit_contour(model, doc: dict, dcfg, seqs: list[dict], n_fit: int, n_cal: int
     items = {"fit": [], "cal": []}
     kind = [{**{i: "fit" for i in fp}, **{i: "cal" for i in cp}} for fp, cp in zip(fit_picks, cal_picks)]
     picks = [sorted(kd) for kd in kind]
-    for k, cam, fr, boxes, f, lab, ppl, vis in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility):
+    for k, cam, fr, boxes, f, lab, ppl, vis, _ in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility,
+                                                               boxreg=boxreg):
         items[kind[k][fr.index]].append({"gray": C._to_u8_gray(gray_of(fr.image)), "centre": cam.centre,
                                          "flip": getattr(cam, "mount", "ceiling") == "floor", "boxes": boxes,
                                          "f": f, "lab": lab, "ppl": ppl, "vis": vis})
@@ -314,6 +317,58 @@ def miner(spec_doc: dict, jobs: int = 1, blend: bool = False, groups: bool = Fal
     return mine
 
 
+def fit_box_regression(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, jitter: int,
+                       min_visibility: float, seed: int):
+    """Learn the box regression of a model (:mod:`omnitrack.detect.boxreg`) on ``n_frames`` training frames
+    (:func:`fit_frames`): each person at least ``min_visibility`` visible perturbed ``jitter`` times, plus the
+    scanner's own detections that overlap a person (sector IoU ≥ ``boxreg.MIN_IOU``), described on the frame's
+    integral histogram. The penalty is chosen by held-out IoU over folds of whole sequences. Returns
+    ``(regressor or None, record for spec.json)``."""
+    import time
+
+    from ..detect import boxreg as R
+    from ..evaluate.matching import polar_iou
+
+    t0 = time.perf_counter()
+    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
+    if missing:
+        raise InputDataError(f"the box regression needs the training frames, but {', '.join(missing)} are gone "
+                             f"from {doc['dataset']}; restore the dataset or set train_svm.box_regression: false")
+    step = int(doc["params"].get("frame_step", 1))
+    picks = fit_frames(seqs, step, n_frames)
+    rng = np.random.default_rng(seed)
+    Xs, Bs, Gs, groups = [], [], [], []
+    n_det = 0
+    for k, _, _, boxes, _, _, ppl, vis, scanner in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility):
+        P = ppl[vis >= min_visibility]
+        if len(P) == 0:
+            continue
+        jb, jg = R.jitter_boxes(P, jitter, rng)
+        if len(boxes):
+            iou = polar_iou(boxes, P)
+            ok = iou.max(axis=1) >= R.MIN_IOU
+            jb = np.concatenate([jb, boxes[ok]])
+            jg = np.concatenate([jg, P[iou.argmax(axis=1)[ok]]])
+            n_det += int(ok.sum())
+        if len(jb) == 0:
+            continue
+        Xs.append(scanner.ex.describe(scanner.ex._S, jb))
+        Bs.append(jb)
+        Gs.append(jg)
+        groups.append(np.full(len(jb), k))
+    if not Xs or sum(len(x) for x in Xs) < 10 * len(R.TARGETS):
+        return None, {"applied": False, "reason": "too few annotated people in the training frames"}
+    reg, rep = R.fit(np.concatenate(Xs), np.concatenate(Bs), np.concatenate(Gs), np.concatenate(groups),
+                     spec_digest=doc["spec_digest"])
+    rep.update(applied=True, frames={s["name"]: f for s, f in zip(seqs, picks) if f}, jitter=int(jitter),
+               n_detections=n_det, min_visibility=min_visibility, seconds=time.perf_counter() - t0)
+    rep["frames_used"] = int(sum(len(f) for f in picks))
+    log.info("box regression on %d boxes (%d of them detections) of %d frames: held-out mean IoU %.3f -> %.3f "
+             "(ridge alpha %g)", rep["n_samples"], n_det, rep["frames_used"], rep["uncorrected_mean_iou"],
+             rep["cv_mean_iou"][f"{rep['alpha']:g}"], rep["alpha"])
+    return reg, rep
+
+
 def run(ws, cfg, features: str | None = None, force: bool = False, progress: bool = True, jobs: int = 1) -> Path:
     from ..detect.svm import train
 
@@ -329,7 +384,8 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
     # the frame-level Platt fit scans with detect's settings (its threshold, model and frame step aside)
     scan_cfg = {k: v for k, v in asdict(cfg.detect).items() if k not in ("threshold", "model", "frame_step")}
     key = Manifest.make_key({"features": digest_file(fpath), "spec": digest_file(spath)}, asdict(sc),
-                            {"svm": 2, "calibration_frames": n_cal, "detect": scan_cfg if n_cal > 0 else None})
+                            {"svm": 3, "calibration_frames": n_cal,
+                             "detect": scan_cfg if n_cal > 0 or sc.box_regression else None})
     man = ws.manifest()
     if not force and man.is_current(STAGE, name, key, [out, mspec]):
         log.info("model %s up to date", name)
@@ -393,8 +449,19 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
            "rounds": report["rounds"], "platt": report["platt"], "platt_samples": report["platt"],
            "holdout": report["holdout"], "cascade": cascade,
            "train_svm": asdict(sc), "versions": {"omnitrack": __version__, "sklearn": _sk_version()}}
+    bpath = mdir / "boxreg.npz"
+    boxreg = None
+    if sc.box_regression and fs.get("descriptor") in ("ram-hog", "ram-haar", "ram-gradcode"):
+        mv = float(spec_doc["params"].get("min_visibility", 0.5))
+        boxreg, doc["box_regression"] = fit_box_regression(model, doc, cfg.detect, spec_doc["sequences"],
+                                                           int(sc.box_regression_frames), int(sc.box_jitter), mv,
+                                                           sc.seed)
     if n_cal > 0:
         mv = float(spec_doc["params"].get("min_visibility", 0.5))
+        # the posterior of the scan's own windows (no box regression): the tracker reads it at windows that were
+        # never regressed, and detections of the training sequences' own people, regressed by a map fitted on
+        # them, would calibrate it too liberally for new footage (make demo: test precision at p >= 0.5 0.873
+        # against 0.927, MOTA 0.654 against 0.720)
         cal = frame_platt(model, doc, cfg.detect, spec_doc["sequences"], n_cal, mv)
         doc["platt_calibration"] = cal
         doc["platt"] = {"A": float(model.A), "B": float(model.B)}
@@ -408,12 +475,17 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
         else:
             mv = float(spec_doc["params"].get("min_visibility", 0.5))
             contour, doc["contour"] = fit_contour(model, doc, cfg.detect, spec_doc["sequences"],
-                                                  int(sc.contour_frames), n_cal, mv, sc.seed)
+                                                  int(sc.contour_frames), n_cal, mv, sc.seed, boxreg=boxreg)
     if contour is not None:
         contour.save(cpath)
         doc["contour"]["digest"] = digest_file(cpath)
     elif cpath.exists():
         cpath.unlink()  # a stale contour stage of an earlier training must not be read with the new SVM
+    if boxreg is not None:
+        boxreg.save(bpath)
+        doc["box_regression"]["digest"] = digest_file(bpath)
+    elif bpath.exists():
+        bpath.unlink()  # likewise a stale box regression
     model.save(out)
     write_json(mspec, doc)
     man.record(STAGE, name, key, status="done", C=report["C"], cv_ap=report["cv_ap"])
