@@ -138,7 +138,7 @@ def main(argv=None) -> int:
              "the figure that does not depend on other load). RAM: gradients (per colour channel on colour input) are "
              "computed inside the binning + integral pass (one figure); cell look-ups, block normalisation and SVM "
              "dot products are one fused kernel call per frame with the cascade; NMS includes the local width/shift "
-             "and radial searches (split in the second table); contour stage = edge map, distance transform and "
+             "and radial searches and the box regression with its rescoring (split in the second table); contour stage = edge map, distance transform and "
              "chamfer matching of the post-NMS detections (omnitrack.detect.contour; only for a model that has one).",
              "",
              "| frames | method | input | fps (wall) | ms/frame (wall) | CPU ms/frame | fps (CPU) | gradients+binning"
@@ -162,11 +162,12 @@ def main(argv=None) -> int:
     if post:
         lines += ["", "RAM post-processing (the NMS column above), wall ms per frame:", "",
                   "| frames | method | floor + polar NMS | width / shift search | radial search "
-                  "| threshold + suppression | detections/frame |", "|---|" + "---|" * 6]
+                  "| box regression + rescoring | threshold + suppression | detections/frame |", "|---|" + "---|" * 7]
         for (mod, m), r in post:
             s = r["split"]
             lines.append(f"| {mod} ({r['n']}) | {m} | {s['post.nms']:.2f} | {s.get('post.local', 0.0):.2f} | "
-                         f"{s.get('post.radial', 0.0):.2f} | {s.get('post.suppress', 0.0):.2f} | "
+                         f"{s.get('post.radial', 0.0):.2f} | {s.get('post.boxreg', 0.0):.2f} | "
+                         f"{s.get('post.suppress', 0.0):.2f} | "
                          f"{r['det_per_frame']:.1f} |")
     load1 = os.getloadavg()
     lines += ["", f"Load average (1, 5, 15 min) at start {load0[0]:.2f}, {load0[1]:.2f}, {load0[2]:.2f}; at end "

@@ -19,7 +19,8 @@ Steps, all through the CLI so the recipe is exactly what a user would run:
    detections per frame at the threshold vs the true count;
 5. real-data check (unless ``--no-real-check``, and when ../shared/data exists): scripts/real_data_check.py's
    fisheye frames;
-6. copy ``models/ram-hog/{svm.npz, spec.json}`` into the package. The spec records the dataset path; the shipped
+6. copy ``models/ram-hog/{svm.npz, spec.json}`` (and ``boxreg.npz`` / ``contour.npz`` when the model has them)
+   into the package. The spec records the dataset path; the shipped
    copy keeps it as provenance (detect never reads it).
 The seed fixes every draw (synth seed; the features and SVM stages use their config seeds).
 """
@@ -235,11 +236,15 @@ def main(argv=None) -> int:
               f"{r['recall']:.3f}, TP {r['TP']} FP {r['FP']} (size fit on {r['fit_on']})")
     if not args.no_copy:
         DEST.mkdir(parents=True, exist_ok=True)
-        for f in ("svm.npz", "spec.json"):
+        files = [f for f in ("svm.npz", "spec.json", "boxreg.npz", "contour.npz") if (model / f).exists()]
+        for f in ("boxreg.npz", "contour.npz"):
+            if f not in files and (DEST / f).exists():
+                (DEST / f).unlink()  # a stage the new model does not have must not be read with it
+        for f in files:
             shutil.copy2(model / f, DEST / f)
             os.chmod(DEST / f, 0o644)  # the workspace writes owner-only temp files; package data is world-readable
-        print(f"default model written to {DEST} ({sum((DEST / f).stat().st_size for f in ('svm.npz', 'spec.json'))}"
-              f" bytes)")
+        print(f"default model written to {DEST} ({', '.join(files)}: "
+              f"{sum((DEST / f).stat().st_size for f in files)} bytes)")
     print(f"make model: {report['seconds']:.0f} s; report in {ws / 'make_model_report.json'}")
     return 0
 

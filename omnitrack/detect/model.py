@@ -169,6 +169,7 @@ def build(det: Detector, cam, dcfg, *, scan: dict | None = None, contour: bool |
                        refine_iou=sc["refine_iou"], cascade=bool(sc["cascade"]),
                        width_search=tuple(sc["width_search"]), shift_search=tuple(sc["shift_search"]),
                        boxreg=det.boxreg if bool(getattr(dcfg, "box_regression", True)) else None,
+                       regressed_weight=float(getattr(dcfg, "regressed_weight", 0.5)),
                        **_suppression_settings(dcfg, scan))
 
 

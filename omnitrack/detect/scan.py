@@ -188,7 +188,9 @@ class RamDetector:
     Detections: greedy polar NMS (wraps at 2π) of the candidates above a fixed internal floor ``floor_prob`` (or
     the threshold, when that is lower), each kept box the score-weighted mean of the candidates overlapping it
     (``refine_iou``; 0 or less turns it off), the local width / shift search, the gated radial / length search
-    (``radial_search`` × ``height_search``, taken only above ``radial_margin``; empty = off), a second suppression
+    (``radial_search`` × ``height_search``, taken only above ``radial_margin``; empty = off), the box regression
+    (``boxreg``, :mod:`omnitrack.detect.boxreg`: each box moved by the correction its own descriptor predicts, its
+    score ``regressed_weight`` of the moved box's decision value and the rest of its own), a second suppression
     of the searched boxes by IoU, containment and person extent along the radius (``radial_dup_frac`` of the
     model-given radial length; :func:`suppress_duplicates`), and the posterior threshold last: the
     detections at posterior ≥ p do not depend on the threshold the scan ran with (for p ≥ ``floor_prob``)."""
@@ -198,9 +200,12 @@ class RamDetector:
                  aspects=(1.0,), refine_iou: float = 0.0, cascade: bool = True, width_search=(),
                  shift_search=(), floor_prob: float = 0.01, contain_frac: float = 0.7,
                  radial_dup_frac: float = 0.3, radial_search=(-0.1, 0.0, 0.1), height_search=(),
-                 radial_margin: float = 0.5, boxreg=None):
+                 radial_margin: float = 0.5, boxreg=None, regressed_weight: float = 0.5):
         self.ex = extractor
         self.boxreg = boxreg
+        if not 0.0 <= float(regressed_weight) <= 1.0:
+            raise ConfigError(f"detect regressed_weight: {regressed_weight} not in [0, 1]; give e.g. 0.5")
+        self.regressed_weight = float(regressed_weight)
         self.model = model
         sp = extractor.spec
         self.rows, self.windows, self.row_of, _ = extractor.scan_rows(
@@ -419,6 +424,8 @@ class RamDetector:
         t2b = time.perf_counter()
         if self.boxreg is not None and len(boxes):
             boxes = self.boxreg.refine(boxes, self.ex.describe(self.ex._S, boxes))
+            if self.regressed_weight > 0:
+                fk = (1.0 - self.regressed_weight) * fk + self.regressed_weight * self._rescore(self.ex._S, boxes)
             ann = getattr(self.ex.sizes, "annulus", None)
             if ann is not None:
                 from ..features.sizes import clip_boxes

@@ -135,7 +135,8 @@ train_svm:
 def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeypatch):
     """train-svm writes boxreg.npz beside svm.npz and records the fit; its held-out IoU beats the uncorrected
     boxes'; a loaded model carries it (in its digest); detect moves exactly the boxes the plain scan gives, by
-    the regression of their own descriptors, keeping their scores; a model of other features and a damaged file
+    the regression of their own descriptors, and scores each by the mean of the two windows' decision values
+    (``detect.regressed_weight`` 0.5; 0 keeps the scan box's); a model of other features and a damaged file
     are refused; retraining without it removes the stale file."""
     import dataclasses
 
@@ -163,22 +164,33 @@ def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeyp
     # compare before the duplicate suppression (which may keep other boxes once they have moved)
     monkeypatch.setattr(scan_mod, "suppress_duplicates", lambda boxes, scores, *a, **k: np.arange(len(boxes)))
     on = build(det, cam, cfg.detect)
+    keep_score = build(det, cam, dataclasses.replace(cfg.detect, regressed_weight=0.0))
     off = build(det, cam, dataclasses.replace(cfg.detect, box_regression=False))
-    assert on.boxreg is det.boxreg and off.boxreg is None
+    assert on.boxreg is det.boxreg and off.boxreg is None and on.regressed_weight == 0.5
     n = moved = 0
     for fr in list(open_source(seq.source).frames(step=6))[:3]:
         g = gray_of(fr.image, on.ex.spec)
-        b1, f1, p1 = on.detect(g)
-        b0, f0, p0 = off.detect(g)
-        np.testing.assert_array_equal(f1, f0)
-        np.testing.assert_array_equal(p1, p0)
+        f_scan = off.scores(g)
+        np.testing.assert_array_equal(keep_score.scores(g), f_scan)
+        np.testing.assert_array_equal(on.scores(g), f_scan)
+        b0, f0, p0 = off.postprocess(f_scan)
+        b2, f2, p2 = keep_score.postprocess(f_scan)
+        np.testing.assert_array_equal(f2, f0)  # weight 0: the scan box's score
+        np.testing.assert_array_equal(p2, p0)
         want = det.boxreg.refine(b0, off.ex.describe(off.ex._S, b0))
         ann = getattr(off.ex.sizes, "annulus", None)
         if ann is not None:
             want = clip_boxes(want, ann)
-        np.testing.assert_allclose(b1, want, atol=1e-9)
+        np.testing.assert_allclose(b2, want, atol=1e-9)
+        # weight 0.5: the mean of the scan box's and the corrected box's decision values
+        b1, f1, p1 = on.postprocess(f_scan)
+        f_moved = off._rescore(off.ex._S, want)
+        keep = 0.5 * (f0 + f_moved) >= on.f_min
+        np.testing.assert_allclose(b1, want[keep], atol=1e-9)
+        np.testing.assert_allclose(f1, 0.5 * (f0 + f_moved)[keep], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(p1, det.model.prob(f1))
         n += len(b0)
-        moved += int(np.sum(np.abs(b1 - b0).max(axis=1) > 1e-6))
+        moved += int(np.sum(np.abs(b2 - b0).max(axis=1) > 1e-6))
     assert n > 0 and moved > 0
     # the digest covers it; other features or a damaged file are refused
     saved = (mdir / "boxreg.npz").read_bytes()

@@ -159,7 +159,7 @@ def test_detector_split_timings_add_up_and_searches_score_real_windows():
     det, ex, img, w, spec = _hog_scan(width_search=(0.8, 1.0, 1.25), shift_search=(-0.1, 0.0, 0.1))
     tm: dict = {}
     boxes, f, p = det.detect(img, tm)
-    parts = ("post.nms", "post.local", "post.radial", "post.suppress")
+    parts = ("post.nms", "post.local", "post.radial", "post.boxreg", "post.suppress")
     assert all(k in tm for k in parts + ("nms", "lookups+svm"))
     assert sum(tm[k] for k in parts) == pytest.approx(tm["nms"], rel=1e-6, abs=1e-7)
     assert len(boxes)
