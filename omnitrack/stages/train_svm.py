@@ -52,6 +52,15 @@ def _spread(pools: list[list[int]], n: int) -> list[list[int]]:
     return out
 
 
+def _require_frames(seqs: list[dict], doc: dict, what: str, off: str) -> None:
+    """One line naming the training sequences whose frames are gone, for ``what`` (a stage that reads them) and the
+    setting ``off`` that does without it."""
+    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
+    if missing:
+        raise InputDataError(f"{what} needs the training frames, but {', '.join(missing)} are gone from "
+                             f"{doc['dataset']}; restore the dataset or set {off}")
+
+
 def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]], min_visibility: float,
                  iou_min: float = CALIBRATION_IOU, boxreg=None):
     """Scan the picked frames of each training sequence with detect's scanner (config section ``dcfg``, threshold
@@ -100,10 +109,7 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     from ..detect.svm import IGNORED, MATCHED, fit_platt_frames, operating_point
 
     t0 = time.perf_counter()
-    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
-    if missing:
-        raise InputDataError(f"the frame-level Platt fit needs the training frames, but {', '.join(missing)} are "
-                             f"gone from {doc['dataset']}; restore the dataset or set train_svm.calibration_frames: 0")
+    _require_frames(seqs, doc, "the frame-level Platt fit", "train_svm.calibration_frames: 0")
     step = int(doc["params"].get("frame_step", 1))
     picks, held_out = calibration_frames(seqs, step, n_frames)
     floor = float(getattr(dcfg, "floor_prob", 0.01))
@@ -286,10 +292,7 @@ def miner(spec_doc: dict, jobs: int = 1, blend: bool = False, groups: bool = Fal
     from ..features.sampling import mine_sequence
 
     seqs = spec_doc["sequences"]
-    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
-    if missing:
-        raise InputDataError(f"hard-negative mining needs the training frames, but {', '.join(missing)} are gone "
-                             f"from {spec_doc['dataset']}; restore the dataset or set train_svm.hard_negative_rounds: 0")
+    _require_frames(seqs, spec_doc, "hard-negative mining", "train_svm.hard_negative_rounds: 0")
 
     def mine(w, b, cap):
         fs, Xs = [], []
@@ -330,10 +333,7 @@ def fit_box_regression(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, 
     from ..evaluate.matching import polar_iou
 
     t0 = time.perf_counter()
-    missing = [s["name"] for s in seqs if not Path(s["source"]).exists()]
-    if missing:
-        raise InputDataError(f"the box regression needs the training frames, but {', '.join(missing)} are gone "
-                             f"from {doc['dataset']}; restore the dataset or set train_svm.box_regression: false")
+    _require_frames(seqs, doc, "the box regression", "train_svm.box_regression: false")
     step = int(doc["params"].get("frame_step", 1))
     picks = fit_frames(seqs, step, n_frames)
     rng = np.random.default_rng(seed)

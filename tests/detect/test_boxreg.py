@@ -111,25 +111,7 @@ def test_artefact_round_trip_and_errors(tmp_path):
         R.BoxRegressor.load(save_npz(tmp_path / "svm.npz", "omnitrack-svm", {}, w=np.zeros(3)))
 
 
-TINY = """\
-synth:
-  preset: demo
-  sequences: 2
-  frames: 24
-  seed: 3
-  size: 480
-extract_features:
-  frame_step: 2
-  negatives_per_frame: 30
-train_svm:
-  c_grid: [0.1]
-  cv_folds: 2
-  hard_negative_rounds: 1
-  hard_negatives_per_round: 500
-  calibration_frames: 12
-  box_regression_frames: 24
-  box_jitter: 6
-"""
+TINY_EXTRA = "  box_regression_frames: 24\n  box_jitter: 6\n"
 
 
 def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeypatch):
@@ -149,9 +131,9 @@ def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeyp
     from omnitrack.io.frames import open_source
     from omnitrack.stages import train_svm
 
-    from .test_platt_frames import tiny_workspace
+    from .test_platt_frames import tiny_workspace, two_sequence_config
 
-    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, TINY)
+    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, two_sequence_config(TINY_EXTRA))
     train_svm.run(ws, cfg, progress=False)
     mdir = ws_dir / "models" / "ram-hog"
     rec = json.loads((mdir / "spec.json").read_text())["box_regression"]
@@ -205,3 +187,12 @@ def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeyp
     train_svm.run(ws, cfg.replace("train_svm", box_regression=False), progress=False)
     assert not (mdir / "boxreg.npz").exists()
     assert json.loads((mdir / "spec.json").read_text()).get("box_regression") is None
+    # the training frames gone: one line naming them and the setting that does without them
+    from omnitrack.errors import InputDataError
+
+    (data / "frames").rename(tmp_path / "frames-moved")
+    with pytest.raises(InputDataError, match=r"needs the training frames, but .* are gone .*restore the dataset"):
+        train_svm.run(ws, cfg, force=True, progress=False)
+    with pytest.raises(InputDataError, match="box regression needs the training frames.*box_regression: false"):
+        train_svm.run(ws, cfg.replace("train_svm", hard_negative_rounds=0, calibration_frames=0), force=True,
+                      progress=False)

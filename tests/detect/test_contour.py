@@ -275,25 +275,7 @@ def test_contour_model_errors(tmp_path):
         C.ContourModel.load(svm)
 
 
-TINY = """\
-synth:
-  preset: demo
-  sequences: 2
-  frames: 24
-  seed: 3
-  size: 480
-extract_features:
-  frame_step: 2
-  negatives_per_frame: 30
-train_svm:
-  c_grid: [0.1]
-  cv_folds: 2
-  hard_negative_rounds: 1
-  hard_negatives_per_round: 500
-  calibration_frames: 12
-  contour: true
-  contour_frames: 12
-"""
+TINY_EXTRA = "  contour: true\n  contour_frames: 12\n"
 
 
 def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
@@ -311,9 +293,9 @@ def test_train_svm_learns_a_contour_stage_that_detect_applies(tmp_path):
     from omnitrack.io.frames import open_source
     from omnitrack.stages import train_svm
 
-    from .test_platt_frames import tiny_workspace
+    from .test_platt_frames import tiny_workspace, two_sequence_config
 
-    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, TINY)
+    ws, ws_dir, cfg, data = tiny_workspace(tmp_path, two_sequence_config(TINY_EXTRA))
     train_svm.run(ws, cfg, progress=False)
     mdir = ws_dir / "models" / "ram-hog"
     rec = json.loads((mdir / "spec.json").read_text())["contour"]

@@ -99,6 +99,15 @@ detect:
 """
 
 
+def two_sequence_config(train_svm_extra: str) -> str:
+    """The config of a tiny two-sequence training set (480 px, 24 frames each) with one mining round and 12
+    calibration frames, plus ``train_svm_extra`` (indented YAML lines of the train_svm section)."""
+    return ("synth:\n  preset: demo\n  sequences: 2\n  frames: 24\n  seed: 3\n  size: 480\n"
+            "extract_features:\n  frame_step: 2\n  negatives_per_frame: 30\n"
+            "train_svm:\n  c_grid: [0.1]\n  cv_folds: 2\n  hard_negative_rounds: 1\n  hard_negatives_per_round: 500\n"
+            "  calibration_frames: 12\n" + train_svm_extra)
+
+
 def tiny_workspace(tmp_path, config_text: str):
     """A workspace with ``config_text`` as its config, a synthetic dataset and its features: ``(ws, ws_dir, cfg,
     data)`` ready for train-svm."""
