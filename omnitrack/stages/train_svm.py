@@ -363,6 +363,11 @@ def fit_box_regression(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, 
     rep.update(applied=True, frames={s["name"]: f for s, f in zip(seqs, picks) if f}, jitter=int(jitter),
                n_detections=n_det, min_visibility=min_visibility, seconds=time.perf_counter() - t0)
     rep["frames_used"] = int(sum(len(f) for f in picks))
+    if not rep["cv_mean_iou"][f"{rep['alpha']:g}"] > rep["uncorrected_mean_iou"]:
+        rep.update(applied=False, reason=f"the correction does not raise the held-out mean IoU "
+                                         f"({rep['uncorrected_mean_iou']:.4f} uncorrected)")
+        log.info("no box regression: %s", rep["reason"])
+        return None, rep
     log.info("box regression on %d boxes (%d of them detections) of %d frames: held-out mean IoU %.3f -> %.3f "
              "(ridge alpha %g)", rep["n_samples"], n_det, rep["frames_used"], rep["uncorrected_mean_iou"],
              rep["cv_mean_iou"][f"{rep['alpha']:g}"], rep["alpha"])

@@ -187,6 +187,20 @@ def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeyp
     train_svm.run(ws, cfg.replace("train_svm", box_regression=False), progress=False)
     assert not (mdir / "boxreg.npz").exists()
     assert json.loads((mdir / "spec.json").read_text()).get("box_regression") is None
+    # a regression that does not beat the uncorrected boxes on held-out sequences is not kept
+    real_fit = R.fit
+
+    def no_gain(*a, **k):
+        reg, rep = real_fit(*a, **k)
+        rep["cv_mean_iou"] = {key: rep["uncorrected_mean_iou"] for key in rep["cv_mean_iou"]}
+        return reg, rep
+
+    monkeypatch.setattr(R, "fit", no_gain)
+    train_svm.run(ws, cfg, progress=False)
+    rec = json.loads((mdir / "spec.json").read_text())["box_regression"]
+    assert not rec["applied"] and "does not raise the held-out mean IoU" in rec["reason"]
+    assert not (mdir / "boxreg.npz").exists() and Detector.load(mdir).boxreg is None
+    monkeypatch.setattr(R, "fit", real_fit)
     # the training frames gone: one line naming them and the setting that does without them
     from omnitrack.errors import InputDataError
 
