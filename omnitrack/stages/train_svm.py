@@ -98,7 +98,7 @@ def _scan_frames(model, doc: dict, dcfg, seqs: list[dict], picks: list[list[int]
 
 
 def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_visibility: float,
-                iou_min: float = CALIBRATION_IOU, boxreg=None) -> dict:
+                iou_min: float = CALIBRATION_IOU) -> dict:
     """Refit ``model``'s Platt sigmoid (in place) on whole frames: scan ``n_frames`` held-out training frames
     (:func:`calibration_frames`) with detect's scanner (config section ``dcfg``, threshold at its ``floor_prob`` so
     every post-NMS detection counts), label the detections against the annotations (sector IoU ≥ ``iou_min``,
@@ -116,8 +116,7 @@ def frame_platt(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, min_vis
     fs, labs = [], []
     used = {s["name"]: frames for s, frames in zip(seqs, picks) if frames}
     n_people = 0
-    for _, _, _, _, f, lab, _, vis, _ in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility, iou_min,
-                                                      boxreg):
+    for _, _, _, _, f, lab, _, vis, _ in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility, iou_min):
         fs.append(f)
         labs.append(lab)
         n_people += int(np.sum(vis >= min_visibility))
