@@ -9,7 +9,9 @@ angle:
 
 - ``shift`` = angular offset of the person's mid-angle over the box's angular width (wraps at 2π),
 - ``log_width`` = log of the person's angular width over the box's,
-- ``r_in``, ``r_out`` = offsets of the person's inner and outer radius over the box's radial length.
+- ``r_in``, ``r_out`` = offsets of the person's inner and outer radius over the box's radial length (on a floor
+  mount, whose windows the descriptors read reversed along the radius, those of the outer and inner radius with
+  the sign turned: the same body ends as on a ceiling mount, so one map serves both).
 
 Training samples (:func:`jitter_boxes`, called by ``train-svm``): the annotated people of training frames with
 their boxes perturbed at random (about the spread of the scan's own localisation errors), plus the scanner's own
@@ -36,19 +38,31 @@ JITTER_SD = (0.15, 0.3, 0.12, 0.12)  # spread of the training perturbations, per
 MIN_IOU = 0.3  # training boxes overlap their person at least this much (sector IoU)
 
 
-def targets(boxes, people) -> np.ndarray:
-    """Regression targets (N, 4) of polar boxes ``boxes`` towards ``people`` (both (N, 4), row by row)."""
+def _flips(flip_r, n: int) -> np.ndarray:
+    return np.broadcast_to(np.asarray(flip_r, bool), (n,))
+
+
+def targets(boxes, people, flip_r=False) -> np.ndarray:
+    """Regression targets (N, 4) of polar boxes ``boxes`` towards ``people`` (both (N, 4), row by row).
+    ``flip_r`` (bool or (N,)): the box is read head→feet along the radius (a floor mount, as the descriptor reads
+    it): the radial targets are then those of the feet end and the head end, so they mean the same body ends
+    whatever the mount."""
     b = np.asarray(boxes, float).reshape(-1, 4)
     g = np.asarray(people, float).reshape(-1, 4)
     h = b[:, 3] - b[:, 2]
+    t_in, t_out = (g[:, 2] - b[:, 2]) / h, (g[:, 3] - b[:, 3]) / h
+    f = _flips(flip_r, len(b))
     return np.stack([(np.mod(g[:, 0] - b[:, 0] + math.pi, 2 * math.pi) - math.pi) / b[:, 1],
-                     np.log(g[:, 1] / b[:, 1]), (g[:, 2] - b[:, 2]) / h, (g[:, 3] - b[:, 3]) / h], axis=1)
+                     np.log(g[:, 1] / b[:, 1]), np.where(f, -t_out, t_in), np.where(f, -t_in, t_out)],
+                    axis=1)
 
 
-def apply(boxes, t) -> np.ndarray:
+def apply(boxes, t, flip_r=False) -> np.ndarray:
     """The boxes (N, 4) moved by corrections ``t`` (N, 4) (the inverse of :func:`targets`)."""
     b = np.asarray(boxes, float).reshape(-1, 4)
-    t = np.asarray(t, float).reshape(-1, 4)
+    t = np.asarray(t, float).reshape(-1, 4).copy()
+    f = _flips(flip_r, len(b))
+    t[:, 2], t[:, 3] = np.where(f, -t[:, 3], t[:, 2]), np.where(f, -t[:, 2], t[:, 3])
     h = b[:, 3] - b[:, 2]
     out = b.copy()
     out[:, 0] = np.mod(b[:, 0] + t[:, 0] * b[:, 1], 2 * math.pi)
@@ -97,12 +111,13 @@ class BoxRegressor:
         t = X @ self.W.T + self.b
         return np.clip(t.astype(float), -LIMITS, LIMITS)
 
-    def refine(self, boxes, X) -> np.ndarray:
-        """The boxes (N, 4) corrected by the predictions for their descriptors ``X`` (N, D)."""
+    def refine(self, boxes, X, flip_r=False) -> np.ndarray:
+        """The boxes (N, 4) corrected by the predictions for their descriptors ``X`` (N, D); ``flip_r``: the
+        camera is floor-mounted (its windows are read reversed along the radius, see :func:`targets`)."""
         boxes = np.asarray(boxes, float).reshape(-1, 4)
         if len(boxes) == 0:
             return boxes.copy()
-        return apply(boxes, self.predict(X))
+        return apply(boxes, self.predict(X), flip_r)
 
     def save(self, path) -> Path:
         return save_npz(path, FORMAT, dict(self.meta, spec_digest=self.spec_digest, targets=list(TARGETS)),
@@ -149,7 +164,7 @@ def _ridge_solve(stats, alpha: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fit(X, boxes, people, groups, alphas=(100.0, 300.0, 1000.0, 3000.0, 10000.0), folds: int = 3,
-        spec_digest: str = "") -> tuple[BoxRegressor, dict]:
+        spec_digest: str = "", flip_r=False) -> tuple[BoxRegressor, dict]:
     """Ridge regression of the corrections of ``boxes`` towards ``people`` (both (N, 4)) on descriptors ``X``
     (N, D); the penalty from ``alphas`` by the mean held-out IoU of the corrected boxes over ``folds`` folds of
     whole ``groups`` (sequences; window folds when there are fewer groups than folds). Returns the regressor refit
@@ -158,7 +173,8 @@ def fit(X, boxes, people, groups, alphas=(100.0, 300.0, 1000.0, 3000.0, 10000.0)
     X = np.asarray(X, np.float64)
     boxes = np.asarray(boxes, float).reshape(-1, 4)
     people = np.asarray(people, float).reshape(-1, 4)
-    T = targets(boxes, people)
+    flip = np.array(_flips(flip_r, len(boxes)))
+    T = targets(boxes, people, flip)
     groups = np.asarray(groups).reshape(-1)
     if len(X) < 10 * len(TARGETS):
         raise ValueError(f"{len(X)} box-regression samples are too few")
@@ -184,7 +200,7 @@ def fit(X, boxes, people, groups, alphas=(100.0, 300.0, 1000.0, 3000.0, 10000.0)
             coef, icpt = _ridge_solve(train, a)
             te = fold == k
             t = np.clip(X[te] @ coef.T + icpt, -LIMITS, LIMITS)
-            ious.append(mean_iou(apply(boxes[te], t), people[te]))
+            ious.append(mean_iou(apply(boxes[te], t, flip[te]), people[te]))
         cv[float(a)] = float(np.mean(ious))
     best = max(cv, key=cv.get)
     coef, icpt = _ridge_solve(total, best)

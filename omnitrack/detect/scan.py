@@ -423,7 +423,7 @@ class RamDetector:
             boxes, fk = self.radial_local_search(self.ex._S, boxes, fk)
         t2b = time.perf_counter()
         if self.boxreg is not None and len(boxes):
-            boxes = self.boxreg.refine(boxes, self.ex.describe(self.ex._S, boxes))
+            boxes = self.boxreg.refine(boxes, self.ex.describe(self.ex._S, boxes), bool(self.ex.flip_r))
             if self.regressed_weight > 0:
                 fk = (1.0 - self.regressed_weight) * fk + self.regressed_weight * self._rescore(self.ex._S, boxes)
             ann = getattr(self.ex.sizes, "annulus", None)

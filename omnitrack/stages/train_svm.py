@@ -336,7 +336,7 @@ def fit_box_regression(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, 
     step = int(doc["params"].get("frame_step", 1))
     picks = fit_frames(seqs, step, n_frames)
     rng = np.random.default_rng(seed)
-    Xs, Bs, Gs, groups = [], [], [], []
+    Xs, Bs, Gs, groups, flips = [], [], [], [], []
     n_det = 0
     for k, _, _, boxes, _, _, ppl, vis, scanner in _scan_frames(model, doc, dcfg, seqs, picks, min_visibility):
         P = ppl[vis >= min_visibility]
@@ -355,10 +355,11 @@ def fit_box_regression(model, doc: dict, dcfg, seqs: list[dict], n_frames: int, 
         Bs.append(jb)
         Gs.append(jg)
         groups.append(np.full(len(jb), k))
+        flips.append(np.full(len(jb), bool(scanner.ex.flip_r)))
     if not Xs or sum(len(x) for x in Xs) < 10 * len(R.TARGETS):
         return None, {"applied": False, "reason": "too few annotated people in the training frames"}
     reg, rep = R.fit(np.concatenate(Xs), np.concatenate(Bs), np.concatenate(Gs), np.concatenate(groups),
-                     spec_digest=doc["spec_digest"])
+                     spec_digest=doc["spec_digest"], flip_r=np.concatenate(flips))
     rep.update(applied=True, frames={s["name"]: f for s, f in zip(seqs, picks) if f}, jitter=int(jitter),
                n_detections=n_det, min_visibility=min_visibility, seconds=time.perf_counter() - t0)
     rep["frames_used"] = int(sum(len(f) for f in picks))
@@ -388,7 +389,7 @@ def run(ws, cfg, features: str | None = None, force: bool = False, progress: boo
     # the frame-level Platt fit scans with detect's settings (its threshold, model and frame step aside)
     scan_cfg = {k: v for k, v in asdict(cfg.detect).items() if k not in ("threshold", "model", "frame_step")}
     key = Manifest.make_key({"features": digest_file(fpath), "spec": digest_file(spath)}, asdict(sc),
-                            {"svm": 3, "calibration_frames": n_cal,
+                            {"svm": 4, "calibration_frames": n_cal,
                              "detect": scan_cfg if n_cal > 0 or sc.box_regression else None})
     man = ws.manifest()
     if not force and man.is_current(STAGE, name, key, [out, mspec]):

@@ -33,6 +33,18 @@ def test_targets_and_apply_are_inverse_across_the_seam():
     t = R.targets(b0, g0)
     assert t[0, 0] == pytest.approx(0.08 / 0.4) and t[0, 1] == pytest.approx(0.0)
     np.testing.assert_allclose(R.apply(b0, t), g0, atol=1e-12)
+    # a floor mount (windows read reversed along the radius): the radial targets are those of the radially
+    # mirrored boxes on a ceiling mount (r -> R - r), so one map serves both; round trip with mixed mounts
+    flip = rng.random(len(b)) < 0.5
+
+    def mirror(x, R=400.0):
+        m = x.copy()
+        m[:, 2], m[:, 3] = R - x[:, 3], R - x[:, 2]
+        return m
+
+    tf = R.targets(b[flip], src[flip], True)
+    np.testing.assert_allclose(tf, R.targets(mirror(b[flip]), mirror(src[flip]), False), atol=1e-9)
+    np.testing.assert_allclose(R.apply(b, R.targets(b, src, flip), flip), src, atol=1e-9)
     # the jittered boxes overlap their person at least MIN_IOU
     from omnitrack.evaluate.matching import polar_iou_elem
 
@@ -159,7 +171,7 @@ def test_train_svm_learns_a_box_regression_that_detect_applies(tmp_path, monkeyp
         b2, f2, p2 = keep_score.postprocess(f_scan)
         np.testing.assert_array_equal(f2, f0)  # weight 0: the scan box's score
         np.testing.assert_array_equal(p2, p0)
-        want = det.boxreg.refine(b0, off.ex.describe(off.ex._S, b0))
+        want = det.boxreg.refine(b0, off.ex.describe(off.ex._S, b0), off.ex.flip_r)
         ann = getattr(off.ex.sizes, "annulus", None)
         if ann is not None:
             want = clip_boxes(want, ann)
