@@ -36,6 +36,8 @@ from .base import CameraModel
 # Documented fall-backs matching the thesis's adult (§5.3); stage code passes the config's values.
 PERSON_HEIGHT_M = 1.7
 PERSON_WIDTH_M = 0.5
+# D samples between the axis and the first tabulated distance just beyond w/2 (NeighbourhoodMap(near_axis=True))
+NEAR_AXIS_SAMPLES = 48
 
 
 def _camera_height(cam: CameraModel, height_m):
@@ -167,6 +169,72 @@ def person_visible_box(cam: CameraModel, D, *, person_height: float = PERSON_HEI
             np.where(good, r_out, nan), np.where(good, visible, 0.0))
 
 
+def person_surface_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGHT_M,
+                       person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
+                       azimuth: float = 0.0, n_z: int = 33, n_phi: int = 180):
+    """Annulus-clipped polar extent of a standing person from points sampled on its cylinder (``n_phi`` around ×
+    ``n_z`` heights, and on the head's top disc): ``(theta, dtheta, r_in, r_out, visible)`` as
+    :func:`person_visible_box`, but defined at every ``D >= 0``, the person on the mirror axis included.
+
+    :func:`person_visible_box` measures the angular width at the cylinder's tangent generators; a person close to
+    the axis has them at ``sqrt(D² − w²/4)`` from it, inside the blind disc of a catadioptric rig (or, for
+    ``D <= w/2``, none at all), so it has no box there although its head and far shoulder are imaged around the
+    blind disc — people walking under a ceiling camera. Here the box is that of the imaged points: radially from the
+    annulus's inner edge to the farthest imaged point, angularly the spread of the imaged points about the person's
+    azimuth (up to the whole circle for a person right under the camera). Where the tangent generators are imaged the
+    two agree to the sampling (``n_phi``, 2° steps by default). ``visible``: share of the sampled heights with an imaged point."""
+    if not cam.is_parametric:
+        raise ArtefactError(f"camera model {cam.model!r} has no ray model; person_surface_box needs a mei or "
+                            f"scaramuzza camera")
+    Hc = _camera_height(cam, height_m)
+    mount = mount or cam.mount
+    r_min, r_max = (float(v) for v in cam.annulus)
+    D = np.atleast_1d(np.asarray(D, dtype=np.float64))
+    hw = 0.5 * person_width
+    z = np.linspace(0.0, person_height, int(n_z))
+    phi = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)
+    # side points (n, n_phi, n_z), then the head's top disc at half the radius and at its centre (n, n_phi, 2)
+    f = np.concatenate([np.ones(len(z)), [0.5, 0.0]])
+    x = D[:, None, None] + hw * f[None, None, :] * np.cos(phi)[None, :, None]
+    y = np.broadcast_to(hw * f[None, None, :] * np.sin(phi)[None, :, None], x.shape)
+    rho, az = np.hypot(x, y), azimuth + np.arctan2(y, x)
+    zz = np.broadcast_to(np.concatenate([z, [person_height, person_height]]), rho.shape)
+    th, r = cam.to_polar(cam.project(world_to_camera(rho, az, zz, Hc, mount)))
+    th, r = th.reshape(rho.shape), r.reshape(rho.shape)
+    with np.errstate(invalid="ignore"):
+        inside = np.isfinite(r) & np.isfinite(th) & (r >= r_min) & (r <= r_max)
+    visible = inside[:, :, :len(z)].any(axis=1).mean(axis=1)
+    # the person's azimuth in the image: its axis at mid height (any height: axially symmetric model)
+    th0, _ = cam.to_polar(cam.project(world_to_camera(np.maximum(D, 1e-6), azimuth, 0.5 * person_height, Hc, mount)))
+    good = inside.any(axis=(1, 2)) & np.isfinite(th0)
+    d = np.where(inside, angle_diff(th, np.where(np.isfinite(th0), th0, 0.0)[:, None, None]), np.nan)
+    d = np.where(good[:, None, None], d, 0.0)  # a good row has a finite entry: no all-NaN reductions
+    rr = np.where(inside, r, np.nan)
+    rr = np.where(good[:, None, None], rr, r_min)
+    lo, hi = np.nanmin(d, axis=(1, 2)), np.nanmax(d, axis=(1, 2))
+    # the imaged arc may wrap past ±π (a person on the axis): take the widest gap between imaged angles instead
+    dtheta = hi - lo
+    centre = th0 + 0.5 * (lo + hi)
+    wide = good & (dtheta > np.pi)
+    for i in np.nonzero(wide)[0]:
+        a = np.sort(np.mod(d[i][inside[i]], 2 * np.pi))
+        gaps = np.diff(np.append(a, a[0] + 2 * np.pi))
+        k = int(np.argmax(gaps))
+        dtheta[i] = 2 * np.pi - gaps[k]
+        centre[i] = th0[i] + a[(k + 1) % len(a)] + 0.5 * dtheta[i]
+    # a part inside the blind disc puts the box's end at the annulus's edge, a part beyond the rim (or not imaged:
+    # the only place an axially symmetric model stops imaging) at the rim, as person_visible_box clips them
+    with np.errstate(invalid="ignore"):
+        below = np.any(np.isfinite(r) & (r < r_min), axis=(1, 2))
+        beyond = np.any(~np.isfinite(r) | (r > r_max), axis=(1, 2))
+    r_in = np.where(below, r_min, np.clip(np.nanmin(rr, axis=(1, 2)), r_min, r_max))
+    r_out = np.where(beyond, r_max, np.clip(np.nanmax(rr, axis=(1, 2)), r_min, r_max))
+    good &= dtheta > 0
+    nan = np.nan
+    return (np.where(good, wrap_angle(centre), nan), np.where(good, dtheta, nan), np.where(good, r_in, nan),
+            np.where(good, r_out, nan), np.where(good, visible, 0.0))
+
+
 def stretch(cam: CameraModel, r, theta=None):
     """``(J_rad, J_tan)`` in px/rad at image radius ``r``: radial pixels per radian of ray angle from the axis
     (dr/dα) and pixels per radian of azimuth. Without ``theta`` the model's axially symmetric profile is used
@@ -213,8 +281,10 @@ class NeighbourhoodMap:
 
     def __init__(self, cam: CameraModel, person_height: float = PERSON_HEIGHT_M,
                  person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
-                 n: int = 512, n_azimuths: int = 8, d_max: float | None = None, min_visible: float | None = None):
+                 n: int = 512, n_azimuths: int = 8, d_max: float | None = None, min_visible: float | None = None,
+                 near_axis: bool = False):
         self.cam = cam
+        self.near_axis = bool(near_axis) and min_visible is not None
         self.min_visible = None if min_visible is None else float(min_visible)
         if self.min_visible is not None and not 0.0 < self.min_visible <= 1.0:
             raise ArtefactError(f"min_visible = {min_visible!r} must be in (0, 1] (share of a person's height "
@@ -233,6 +303,8 @@ class NeighbourhoodMap:
         hw = 0.5 * self.person_width
         d_max = float(d_max) if d_max is not None else 100.0 * self.height_m
         D = np.geomspace(hw * 1.02 + 1e-3, d_max, int(n))
+        if self.near_axis:  # people under the camera, down to the axis (person_surface_box)
+            D = np.concatenate([np.linspace(0.0, D[0], NEAR_AXIS_SAMPLES, endpoint=False), D])
         boxes = []
         for az in np.linspace(0.0, 2 * np.pi, int(n_azimuths), endpoint=False):
             if self.min_visible is None:
@@ -243,6 +315,13 @@ class NeighbourhoodMap:
                 _, dth, rin, rout, vis = person_visible_box(cam, D, person_height=self.person_height,
                                                             person_width=self.person_width, height_m=self.height_m,
                                                             mount=self.mount, azimuth=az)
+                fill = ~np.isfinite(dth)
+                if self.near_axis and fill.any():  # tangent generators not imaged: the imaged points' box
+                    _, dth_s, rin_s, rout_s, vis_s = person_surface_box(
+                        cam, D[fill], person_height=self.person_height, person_width=self.person_width,
+                        height_m=self.height_m, mount=self.mount, azimuth=az)
+                    dth, rin, rout, vis = (a_.copy() for a_ in (dth, rin, rout, vis))
+                    dth[fill], rin[fill], rout[fill], vis[fill] = dth_s, rin_s, rout_s, vis_s
                 bad = vis < self.min_visible - 1e-9
                 rin, rout, dth = (np.where(bad, np.nan, v) for v in (rin, rout, dth))
             boxes.append(np.stack([rin, rout, dth], axis=1))

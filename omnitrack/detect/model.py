@@ -147,12 +147,12 @@ def build(det: Detector, cam, dcfg, *, scan: dict | None = None, contour: bool |
 
     sc = {**scan_settings(dcfg), **(scan or {})}
     fs = DescriptorSpec.from_dict(det.spec_doc["feature_spec"])
-    from ..features.sampling import correction_of, min_visible_of
+    from ..features.sampling import correction_of, min_visible_of, near_axis_of
 
     sp = size_params(det)
     params = det.spec_doc.get("params") or {}
     sizes = SizeModel.from_camera(cam, sp["person_height_m"], sp["person_width_m"], sp["min_person_px"],
-                                  min_visible=min_visible_of(params))
+                                  min_visible=min_visible_of(params), near_axis=near_axis_of(params))
     sizes = sizes.corrected(correction_of(params), cam)
     ex = make_extractor(fs, cam, sizes, dcfg.scale_steps, dcfg.scale_step)
     if fs.descriptor == "unwrap-hog":

@@ -47,8 +47,14 @@ def load_camera_and_sizes(seq: dict, ann: Annotations, p: dict):
     if mv is not None:
         boxes = clip_boxes(boxes, cam.annulus)
     sizes, cam = SizeModel.for_training(cam, boxes, p["person_height_m"], p["person_width_m"],
-                                        p["min_person_px"], min_visible=mv)
+                                        p["min_person_px"], min_visible=mv, near_axis=near_axis_of(p))
     return cam, sizes.corrected(correction_of(p), cam)
+
+
+def near_axis_of(p: dict) -> bool:
+    """Whether the size model of stored sampling parameters covers people under the camera (``near_axis``;
+    parameters from before it existed: no)."""
+    return bool(p.get("near_axis", False))
 
 
 def min_visible_of(p: dict) -> float | None:

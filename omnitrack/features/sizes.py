@@ -18,6 +18,10 @@ from ..errors import ArtefactError
 # People closer to the axis than this angular width are not upright sectors any more (a person straight under a
 # ceiling camera is seen from the top of the head): the scan does not look for them. A geometric limit, not a knob.
 MAX_DTHETA = math.pi / 3
+# With ``near_axis`` the table goes on toward the axis (people under a ceiling camera, seen as head and far shoulder
+# around the blind disc: ``person_surface_box``), to boxes this wide; their radial length still has to reach
+# ``min_person_px``.
+NEAR_AXIS_MAX_DTHETA = 2.0
 
 
 @dataclass(frozen=True)
@@ -88,19 +92,21 @@ class SizeModel:
     # --- construction ------------------------------------------------------------------------------------------
     @classmethod
     def from_camera(cls, cam, person_height_m: float, person_width_m: float, min_height_px: float,
-                    n: int = 96, min_visible: float | None = None) -> "SizeModel":
+                    n: int = 96, min_visible: float | None = None, near_axis: bool = False) -> "SizeModel":
         """Tabulate the camera's neighbourhood mapping (``NeighbourhoodMap``): the parametric model for mei /
         scaramuzza cameras, the fitted ``size_fit`` for annulus cameras. Box centres range over the radii inside
         the annulus where a box is defined, its angular width is at most :data:`MAX_DTHETA` and its radial length at
         least ``min_height_px`` (people smaller than that are not searched for). ``min_visible`` (parametric
         cameras): people with at least that share of their height inside the annulus count, as their
         annulus-clipped boxes (the table's and :meth:`box`'s boxes are clipped to the annulus); None: whole people
-        only (the old behaviour)."""
+        only (the old behaviour). ``near_axis`` (with ``min_visible``): the table also covers people close to the
+        mirror axis (``NeighbourhoodMap(near_axis=True)``), up to :data:`NEAR_AXIS_MAX_DTHETA` wide."""
         from ..camera.neighbourhood import NeighbourhoodMap
 
         clip = min_visible is not None and cam.is_parametric
         nm = NeighbourhoodMap(cam, person_height=person_height_m, person_width=person_width_m,
-                              min_visible=min_visible if clip else None)
+                              min_visible=min_visible if clip else None, near_axis=near_axis and clip)
+        max_dth = NEAR_AXIS_MAX_DTHETA if nm.near_axis else MAX_DTHETA
         lo, hi = nm.radius_range(full=False)
         lo = max(lo, cam.annulus[0])
         hi = min(hi, cam.annulus[1])
@@ -110,10 +116,10 @@ class SizeModel:
         r = np.linspace(lo, hi, n)
         rin, rout, dth = (np.asarray(v, float) for v in nm.box_at_radius(r))
         ok = np.isfinite(rin) & np.isfinite(rout) & np.isfinite(dth) & (rout > rin + 1.0) & (dth > 0)
-        ok &= (dth <= MAX_DTHETA) & (rout - rin >= min_height_px)
+        ok &= (dth <= max_dth) & (rout - rin >= min_height_px)
         if ok.sum() < 2:
             raise ArtefactError(f"camera ({cam.model}, {cam.mount} mount) images no upright person narrower than "
-                                f"{math.degrees(MAX_DTHETA):.0f}° and longer than {min_height_px:g} px inside the "
+                                f"{math.degrees(max_dth):.0f}° and longer than {min_height_px:g} px inside the "
                                 f"annulus; check height_m and mount in camera.yaml")
         rm = 0.5 * (rin + rout)[ok]
         order = np.argsort(rm)
@@ -123,13 +129,14 @@ class SizeModel:
 
     @classmethod
     def for_training(cls, cam, boxes, person_height_m: float, person_width_m: float, min_height_px: float,
-                     min_visible: float | None = None):
+                     min_visible: float | None = None, near_axis: bool = False):
         """The size model used to train on a sequence of camera ``cam`` with annotated ``boxes``: the camera's own
         model when it has one, else (an annulus camera without a fit) a robust fit to the boxes. Returns
         ``(size_model, camera)`` — the camera with the fit attached when one was made."""
         if not cam.is_parametric and getattr(cam, "size_fit", None) is None:
             cam = cam.fit_person_size(np.asarray(boxes, float).reshape(-1, 4))
-        return cls.from_camera(cam, person_height_m, person_width_m, min_height_px, min_visible=min_visible), cam
+        return (cls.from_camera(cam, person_height_m, person_width_m, min_height_px, min_visible=min_visible,
+                                near_axis=near_axis), cam)
 
 
 def clip_boxes(boxes, annulus) -> np.ndarray:

@@ -19,7 +19,7 @@ STAGE = "extract_features"
 GEOMETRY_FIELDS = ("cells_radial", "cells_angular", "ring_px", "angle_px", "context_radial", "context_angular")
 # descriptor settings stored in the spec of HOG-type RAM descriptors only (config field → spec field)
 RAM_HOG_FIELDS = {"colour_gradients": "colour", "min_gradient": "min_gradient"}
-SIZE_FIELDS = ("person_height_m", "person_width_m", "min_person_px", "min_person_visible")
+SIZE_FIELDS = ("person_height_m", "person_width_m", "min_person_px", "min_person_visible", "near_axis")
 
 
 def descriptor_spec(descriptor: str, fc):

@@ -244,3 +244,93 @@ def test_low_floor_rig_scans_the_near_branch_of_clipped_people():
     np.testing.assert_allclose(got_out - got_in, rout - rin, rtol=0.03)
     np.testing.assert_allclose(got_dth, dth, rtol=0.05)
     np.testing.assert_allclose(nm.distance_at_radius(r0), D, rtol=0.05)
+
+
+# --- people under the camera (near the mirror axis) -----------------------------------------------------------------
+def _imaged_points(cam, D, height_m, mount, n_circle=1440, n_height=121, azimuth=0.0):
+    """Dense, independent sampling of the cylinder's side and the head's top disc: polar coordinates of the points
+    imaged inside the annulus (a plain double loop over the surface, no vectorised shortcut)."""
+    r_min, r_max = cam.annulus
+    pts = []
+    for z in np.linspace(0.0, H_PERSON, n_height):
+        for a in np.linspace(0.0, 2 * np.pi, n_circle, endpoint=False):
+            pts.append((D + 0.25 * np.cos(a), 0.25 * np.sin(a), z))
+    for rr in (0.0625, 0.125, 0.1875):
+        for a in np.linspace(0.0, 2 * np.pi, 360, endpoint=False):
+            pts.append((D + rr * np.cos(a), rr * np.sin(a), H_PERSON))
+    p = np.asarray(pts)
+    rho, az = np.hypot(p[:, 0], p[:, 1]), azimuth + np.arctan2(p[:, 1], p[:, 0])
+    th, r = cam.to_polar(cam.project(world_to_camera(rho, az, p[:, 2], height_m, mount)))
+    ok = np.isfinite(r) & (r >= r_min) & (r <= r_max)
+    return th[ok], r[ok]
+
+
+@pytest.mark.parametrize("D", [0.1, 0.2, 0.3])
+def test_surface_box_of_a_person_under_the_camera_holds_its_imaged_points(D):
+    """A person walking under a ceiling catadioptric camera: its tangent generators fall inside the blind disc, so
+    the tangent-generator box is undefined (NaN), but the head and far shoulder are imaged around the disc. The
+    surface box holds every densely sampled imaged point (to the coarser sampling's tolerance) and is no larger:
+    its radial ends are the points' extremes, its angular width their spread about the box's centre."""
+    from omnitrack.camera.neighbourhood import person_surface_box, person_visible_box
+
+    cam = distorted_mei("ceiling", 2.9)
+    _, dth_t, *_ = person_visible_box(cam, np.array([D]))
+    assert np.isnan(dth_t[0])
+    theta, dth, rin, rout, vis = (v[0] for v in person_surface_box(cam, np.array([D]), azimuth=0.7))
+    th, r = _imaged_points(cam, D, 2.9, "ceiling", azimuth=0.7)
+    assert len(r) > 0 and 0.0 < vis < 1.0
+    assert rin == pytest.approx(cam.annulus[0])  # the near side is inside the blind disc
+    assert rout == pytest.approx(r.max(), rel=2e-3)
+    rel = angle_diff(th, theta)
+    assert np.abs(rel).max() <= 0.5 * dth + 0.03  # 2° steps on the circle: the arc's ends move fast near the axis
+    assert dth == pytest.approx(rel.max() - rel.min(), abs=0.06)
+
+
+def test_surface_box_equals_the_tangent_box_where_both_exist():
+    """Beyond the blind disc the imaged-point box and the tangent-generator box describe the same person: radii to
+    the sub-pixel, angular width to the 2° sampling of the circle, the same polar angle, visible share 1."""
+    from omnitrack.camera.neighbourhood import person_surface_box, person_visible_box
+
+    for cam in cameras("ceiling", 3.0).values():
+        D = np.array([0.6, 1.0, 2.0, 4.0])
+        a = person_visible_box(cam, D, azimuth=-1.2)
+        b = person_surface_box(cam, D, azimuth=-1.2)
+        ok = np.isfinite(a[1])
+        assert ok.sum() >= 3
+        np.testing.assert_allclose(angle_diff(b[0][ok], a[0][ok]), 0.0, atol=2e-3)
+        np.testing.assert_allclose(b[1][ok], a[1][ok], rtol=0.01)
+        np.testing.assert_allclose(b[2][ok], a[2][ok], atol=0.02)
+        np.testing.assert_allclose(b[3][ok], a[3][ok], atol=0.02)
+        np.testing.assert_allclose(b[4][ok], 1.0)
+
+
+def test_surface_box_of_a_person_on_the_axis_of_a_fisheye_is_the_whole_circle():
+    """A fisheye has no blind disc: a person standing on the axis is imaged all around the image centre, its box
+    the whole circle (dtheta 2π to the sampling) from the annulus's inner edge outward; a catadioptric rig's blind disc hides
+    such a person entirely (no box, visible 0)."""
+    from omnitrack.camera.neighbourhood import person_surface_box
+
+    fish = get_preset("fisheye", mount="ceiling", height_m=3.0)
+    _, dth, rin, rout, vis = (v[0] for v in person_surface_box(fish, np.array([0.0])))
+    assert dth == pytest.approx(2 * np.pi, abs=0.1) and vis == 1.0 and rin == pytest.approx(fish.annulus[0], abs=1.0) and rout > 10.0
+    cata = distorted_mei("ceiling", 2.9)
+    _, dth, _, _, vis = (v[0] for v in person_surface_box(cata, np.array([0.0])))
+    assert np.isnan(dth) and vis == 0.0
+
+
+def test_near_axis_table_extends_the_scan_toward_the_blind_disc_and_keeps_the_rest():
+    """``near_axis``: the table starts closer to the axis (people under the camera), its r0 still increasing, and
+    beyond the old start it is the old table."""
+    cam = distorted_mei("ceiling", 2.9)
+    old = NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=0.25)
+    new = NeighbourhoodMap(cam, H_PERSON, W_PERSON, min_visible=0.25, near_axis=True)
+    (lo0, hi0), (lo1, hi1) = old.radius_range(full=False), new.radius_range(full=False)
+    assert lo1 < lo0 - 5.0 and hi1 == pytest.approx(hi0)
+    assert np.all(np.diff(new.table["r0"]) > 0)
+    r = np.linspace(lo0 + 1.0, hi0 - 1.0, 50)
+    for a, b in zip(old.box_at_radius(r), new.box_at_radius(r)):
+        np.testing.assert_allclose(b, a, rtol=1e-9)
+    rin, rout, dth = new.box_at_radius(np.array([0.5 * (lo1 + lo0)]))
+    assert rin[0] == pytest.approx(cam.annulus[0], abs=0.1) and dth[0] > np.pi / 3
+    # without min_visible (whole people only) near_axis has nothing to add
+    assert not NeighbourhoodMap(cam, H_PERSON, W_PERSON, near_axis=True).near_axis

@@ -64,3 +64,29 @@ def test_unwrap_maps_boxes_to_panorama_and_back():
     X = u.describe(pano, boxes)
     assert X.shape == (3, u.hog.getDescriptorSize()) and np.all(np.isfinite(X))
     assert WIN == (32, 64)
+
+
+def test_near_axis_size_model_reaches_toward_the_blind_disc_and_old_parameters_do_not():
+    """``near_axis`` (with annulus-clipped people): the scan table starts closer to the axis — people under a
+    ceiling catadioptric camera, short and wider than π/3 — and is the old table beyond the old start; stored
+    sampling parameters without the key (models trained before it) rebuild the old table."""
+    from omnitrack.features.sampling import near_axis_of
+    from omnitrack.features.sizes import MAX_DTHETA, NEAR_AXIS_MAX_DTHETA
+
+    from omnitrack.camera import get_preset
+
+    cam = get_preset("hyperbolic", 640, "ceiling", 2.9)
+    old = SizeModel.from_camera(cam, 1.7, 0.5, 24.0, min_visible=0.25)
+    new = SizeModel.from_camera(cam, 1.7, 0.5, 24.0, min_visible=0.25, near_axis=True)
+    assert new.r_range[0] < old.r_range[0] - 3.0 and new.r_range[1] == pytest.approx(old.r_range[1], rel=0.01)
+    assert old.dtheta.max() <= MAX_DTHETA < new.dtheta.max() <= NEAR_AXIS_MAX_DTHETA
+    assert np.all(new.height >= 24.0) and np.all(np.diff(new.r_mid) > 0)
+    near = new.r_mid < old.r_range[0]
+    b = new.box(np.zeros(near.sum()), new.r_mid[near])
+    assert np.all(b[:, 2] >= cam.annulus[0] - 1e-9)  # clipped at the blind disc
+    r = np.linspace(old.r_range[0] + 2.0, old.r_range[1] - 2.0, 9)
+    np.testing.assert_allclose(new.at(r), old.at(r), rtol=0.02)  # the tables sample r_mid differently
+    assert near_axis_of({}) is False and near_axis_of({"near_axis": True}) is True
+    # whole people only (min_visible None): nothing to extend
+    whole = SizeModel.from_camera(cam, 1.7, 0.5, 24.0, near_axis=True)
+    assert whole.dtheta.max() <= MAX_DTHETA
