@@ -104,6 +104,15 @@ def person_polar_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGH
             np.where(good, r_out, nan))
 
 
+def _clipped_setup(cam: CameraModel, D, height_m, mount, what: str):
+    """Shared set-up of the annulus-clipped box functions: ``(H_c, mount, r_min, r_max, D as a 1-D array)``."""
+    if not cam.is_parametric:
+        raise ArtefactError(f"camera model {cam.model!r} has no ray model; {what} needs a mei or scaramuzza camera")
+    r_min, r_max = (float(v) for v in cam.annulus)
+    return (_camera_height(cam, height_m), mount or cam.mount, r_min, r_max,
+            np.atleast_1d(np.asarray(D, dtype=np.float64)))
+
+
 def person_visible_box(cam: CameraModel, D, *, person_height: float = PERSON_HEIGHT_M,
                        person_width: float = PERSON_WIDTH_M, height_m: float | None = None, mount: str | None = None,
                        azimuth: float = 0.0, n_z: int = 33):
@@ -113,13 +122,7 @@ def person_visible_box(cam: CameraModel, D, *, person_height: float = PERSON_HEI
     the person's radial extremes clipped to the annulus (a point the model cannot image lies beyond the rim, the
     only place an axially symmetric model stops imaging); ``dtheta`` is the angular width of the tangent generators
     at the visible heights. NaN (visible 0) where no part is inside the annulus or ``D <= person_width / 2``."""
-    if not cam.is_parametric:
-        raise ArtefactError(f"camera model {cam.model!r} has no ray model; person_visible_box needs a mei or "
-                            f"scaramuzza camera")
-    Hc = _camera_height(cam, height_m)
-    mount = mount or cam.mount
-    r_min, r_max = (float(v) for v in cam.annulus)
-    D = np.atleast_1d(np.asarray(D, dtype=np.float64))
+    Hc, mount, r_min, r_max, D = _clipped_setup(cam, D, height_m, mount, "person_visible_box")
     n = D.size
     hw = 0.5 * person_width
     with np.errstate(invalid="ignore"):
@@ -182,14 +185,9 @@ def person_surface_box(cam: CameraModel, D, *, person_height: float = PERSON_HEI
     blind disc — people walking under a ceiling camera. Here the box is that of the imaged points: radially from the
     annulus's inner edge to the farthest imaged point, angularly the spread of the imaged points about the person's
     azimuth (up to the whole circle for a person right under the camera). Where the tangent generators are imaged the
-    two agree to the sampling (``n_phi``, 2° steps by default). ``visible``: share of the sampled heights with an imaged point."""
-    if not cam.is_parametric:
-        raise ArtefactError(f"camera model {cam.model!r} has no ray model; person_surface_box needs a mei or "
-                            f"scaramuzza camera")
-    Hc = _camera_height(cam, height_m)
-    mount = mount or cam.mount
-    r_min, r_max = (float(v) for v in cam.annulus)
-    D = np.atleast_1d(np.asarray(D, dtype=np.float64))
+    two agree to the sampling (``n_phi``, 2° steps by default). ``visible``: share of the sampled heights with an
+    imaged point."""
+    Hc, mount, r_min, r_max, D = _clipped_setup(cam, D, height_m, mount, "person_surface_box")
     hw = 0.5 * person_width
     z = np.linspace(0.0, person_height, int(n_z))
     phi = np.linspace(0.0, 2 * np.pi, int(n_phi), endpoint=False)

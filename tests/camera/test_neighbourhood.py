@@ -306,13 +306,14 @@ def test_surface_box_equals_the_tangent_box_where_both_exist():
 
 def test_surface_box_of_a_person_on_the_axis_of_a_fisheye_is_the_whole_circle():
     """A fisheye has no blind disc: a person standing on the axis is imaged all around the image centre, its box
-    the whole circle (dtheta 2π to the sampling) from the annulus's inner edge outward; a catadioptric rig's blind disc hides
-    such a person entirely (no box, visible 0)."""
+    the whole circle (dtheta 2π to the sampling) from the centre outward; a catadioptric rig's blind disc hides such
+    a person entirely (no box, visible 0)."""
     from omnitrack.camera.neighbourhood import person_surface_box
 
     fish = get_preset("fisheye", mount="ceiling", height_m=3.0)
     _, dth, rin, rout, vis = (v[0] for v in person_surface_box(fish, np.array([0.0])))
-    assert dth == pytest.approx(2 * np.pi, abs=0.1) and vis == 1.0 and rin == pytest.approx(fish.annulus[0], abs=1.0) and rout > 10.0
+    assert dth == pytest.approx(2 * np.pi, abs=0.1) and vis == 1.0
+    assert rin == pytest.approx(fish.annulus[0], abs=1.0) and rout > 10.0
     cata = distorted_mei("ceiling", 2.9)
     _, dth, _, _, vis = (v[0] for v in person_surface_box(cata, np.array([0.0])))
     assert np.isnan(dth) and vis == 0.0
