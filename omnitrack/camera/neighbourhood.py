@@ -274,7 +274,9 @@ class NeighbourhoodMap:
 
     ``min_visible`` (parametric cameras): tabulate the annulus-clipped box of people with at least that fraction of
     their height imaged inside the annulus (:func:`person_visible_box`) instead of the whole person's box; every
-    tabulated box then lies inside the annulus. None: the whole person, as before.
+    tabulated box then lies inside the annulus. None: the whole person, as before. ``near_axis`` (with
+    ``min_visible``): the table also runs from the axis out to w/2 and fills the distances where the tangent
+    generators are not imaged (people under a ceiling catadioptric camera) with :func:`person_surface_box`.
     """
 
     def __init__(self, cam: CameraModel, person_height: float = PERSON_HEIGHT_M,
