@@ -184,27 +184,3 @@ def test_view_blended_model_trains_and_detects_through_the_cli(trained, tmp_path
               [f.frame for f in Annotations.load(s.annotations).frames]) for s in seqs]
     assert ap50(pairs) >= 0.25
 
-
-def test_near_axis_setting_reaches_the_features_the_model_and_the_scan(trained, tmp_path):
-    """``extract_features.near_axis``: stored with the features and the model, it makes the scan (built from the
-    model's own parameters, whatever the current config) start closer to the axis than the plain model's."""
-    from omnitrack import camera as camera_mod
-    from omnitrack.config import load as load_config
-    from omnitrack.detect.model import Detector, build
-    from omnitrack.features.dataset import read_dataset
-
-    root, ws, data = trained
-    wn = tmp_path / "wsn"
-    wn.mkdir()
-    (wn / "config.yaml").write_text(CFG.replace("extract_features:\n", "extract_features:\n  near_axis: true\n"))
-    omni(wn, "extract-features", data)
-    spec = json.loads((wn / "features" / "ram-hog.spec.json").read_text())
-    assert spec["params"]["near_axis"] is True
-    omni(wn, "train-svm")
-    near, plain = Detector.load(wn / "models" / "ram-hog"), Detector.load(ws / "models" / "ram-hog")
-    assert near.spec_doc["params"]["near_axis"] is True and "near_axis" in plain.spec_doc["params"]
-    cam = camera_mod.load(read_dataset(data, split="train")[0].camera)
-    dcfg = load_config(None).detect  # the current config says nothing: the models' parameters decide
-    lo_near = build(near, cam, dcfg, contour=False).ex.sizes.r_range[0]
-    lo_plain = build(plain, cam, dcfg, contour=False).ex.sizes.r_range[0]
-    assert lo_near < lo_plain - 2.0

@@ -242,3 +242,32 @@ def test_detect_uses_the_models_geometry_not_the_config(tmp_path):
     assert size_params(Detector.load(tmp_path)) == {"person_height_m": d.person_height_m,
                                                     "person_width_m": d.person_width_m,
                                                     "min_person_px": d.min_person_px}
+
+
+def test_near_axis_setting_travels_from_the_config_to_the_models_scan(tmp_path):
+    """``extract_features.near_axis`` is a stored sampling parameter; a model's scan is built from its own stored
+    parameters, so a near-axis model scans closer to the mirror axis than a plain one on the same camera whatever
+    the current config says, and a model without the key (trained before it) scans as before."""
+    from omnitrack.camera import get_preset
+    from omnitrack.config import load as load_config
+    from omnitrack.detect.model import Detector, build
+    from omnitrack.stages.extract_features import sampling_params
+    from omnitrack.workspace import digest_obj, header, write_json
+
+    cfg = load_config(None)
+    on = sampling_params(cfg.replace("extract_features", near_axis=True))
+    off = sampling_params(cfg)
+    assert on["near_axis"] is True and off["near_axis"] is False
+    spec = DescriptorSpec.make("ram-hog", cells_radial=8, cells_angular=4, ring_px=1, angle_px=1,
+                               context_radial=0.1, context_angular=0.2)
+    fs, dg = spec.to_dict(), digest_obj(spec.to_dict())
+    cam = get_preset("hyperbolic", 640, "ceiling", 2.9)
+    lo = {}
+    for name, params in (("on", on), ("off", off), ("old", {k: v for k, v in off.items() if k != "near_axis"})):
+        d = tmp_path / name
+        d.mkdir()
+        LinearModel(np.zeros(spec.dim, np.float32), 0.0, -1.0, 0.0, {"spec_digest": dg}).save(d / "svm.npz")
+        write_json(d / "spec.json", {**header("omnitrack-model-spec"), "method": "ram-hog", "feature_spec": fs,
+                                     "spec_digest": dg, "dim": spec.dim, "params": params})
+        lo[name] = build(Detector.load(d), cam, cfg.detect, contour=False).ex.sizes.r_range[0]
+    assert lo["on"] < lo["off"] - 3.0 and lo["old"] == lo["off"]
