@@ -183,4 +183,3 @@ def test_view_blended_model_trains_and_detects_through_the_cli(trained, tmp_path
     pairs = [(Annotations.load(s.annotations), read_detections(wb / "detections" / f"{s.name}.csv"),
               [f.frame for f in Annotations.load(s.annotations).frames]) for s in seqs]
     assert ap50(pairs) >= 0.25
-
