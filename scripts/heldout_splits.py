@@ -4,13 +4,14 @@
         [--dataset demo-work/data ...] [--root build/heldout] [--out bench-results/heldout.md] [--jobs 2]
 
 One test split (``make demo``'s own, say) says little on its own: on the demo rig, the same model scores AP50 0.79–0.87
-and MOTA 0.53–0.81 across four splits, and a single room can fail outright (a chequered floor: AP50 0.08 while
+and MOTA 0.53–0.81 across five splits, and a single room can fail outright (a chequered floor: AP50 0.08 while
 that split's other rooms score 0.92–0.99). This script draws the test split of ``omnitrack synth --preset demo
 --seed S`` for each seed (rendered once into ``ROOT/demo-S``, test split only: other rooms, people and paths than
 any training split), runs the model through ``omnitrack detect`` / ``track`` / ``evaluate`` exactly as a user
 would (one workspace per split under ``ROOT``), adds any ``--dataset`` given (its test split), and writes one table:
 per split AP50 (all, visible, thermal), precision / recall at the operating point, MOTA, IDF1, HOTA and its worst
-room, then the mean and the minimum over the splits, and every room whose AP50 is below ``--fail-ap``.
+room, then the mean and the minimum over the splits, and every room whose AP50 is below ``--fail-ap``. A split
+whose run fails is reported in one line and left out; the others are still scored, and the exit code is then 1.
 """
 
 from __future__ import annotations
@@ -48,20 +49,26 @@ def run_model(data: Path, ws: Path, model: str, jobs: int) -> dict:
     return json.loads((ws / "eval" / "metrics.json").read_text())
 
 
-def _modality(name: str) -> str:
-    return "thermal" if "thermal" in name else "visible"
+def modalities(data: Path) -> dict:
+    """``{sequence: modality}`` from a dataset folder's ``dataset.yaml`` (switched thermal rooms are thermal)."""
+    from omnitrack.workspace import read_yaml
+
+    doc = read_yaml(data / "dataset.yaml", "omnitrack-dataset")
+    return {s["name"]: str(s.get("modality", "visible")) for s in doc.get("sequences", [])}
 
 
-def split_row(label: str, metrics: dict) -> dict:
+def split_row(label: str, metrics: dict, modality: dict | None = None) -> dict:
     """One table row from an ``omnitrack evaluate`` metrics document: the overall figures, AP50 per modality (the
-    mean over that modality's rooms) and the worst room by AP50."""
+    mean over that modality's rooms; ``modality`` maps room names to "visible" / "thermal", by default a room is
+    thermal when its name says so) and the worst room by AP50."""
+    modality = modality or {}
     ov = metrics["overall"]
     seqs = {n: s["detection"]["AP50"] for n, s in metrics["sequences"].items()}
     row = {"split": label, "AP50": ov["detection"]["AP50"], "precision": ov["detection"]["precision"],
            "recall": ov["detection"]["recall"], "MOTA": ov["tracking"]["MOTA"], "IDF1": ov["tracking"]["IDF1"],
            "HOTA": ov["tracking"]["HOTA"], "rooms": seqs}
     for mod in ("visible", "thermal"):
-        v = [ap for n, ap in seqs.items() if _modality(n) == mod]
+        v = [ap for n, ap in seqs.items() if modality.get(n, "thermal" if "thermal" in n else "visible") == mod]
         row[f"AP50 {mod}"] = sum(v) / len(v) if v else float("nan")
     worst = min(seqs, key=seqs.get) if seqs else None
     row["worst"] = (worst, seqs[worst]) if worst else None
@@ -115,23 +122,33 @@ def main(argv=None) -> int:
     sets = [(str(d), d.resolve()) for d in a.dataset]
     for s in a.seeds:
         sets.append((f"demo seed {s}", render_test_split(s, a.root / f"demo-{s}", a.jobs)))
+    failed = []
     for i, (label, data) in enumerate(sets):
-        m = run_model(data, a.root / f"ws-{i}-{data.name}", str(model.resolve()), a.jobs)
-        rows.append(split_row(label, m))
+        try:
+            m = run_model(data, a.root / f"ws-{i}-{data.name}", str(model.resolve()), a.jobs)
+        except (subprocess.CalledProcessError, OSError, ValueError) as exc:  # one split fails, the others go on
+            print(f"heldout_splits: {label} ({data}) failed: {exc}; see the omnitrack message above", file=sys.stderr)
+            failed.append(label)
+            continue
+        rows.append(split_row(label, m, modalities(data)))
         print(f"{label}: AP50 {rows[-1]['AP50']:.3f}  MOTA {rows[-1]['MOTA']:.3f}  IDF1 {rows[-1]['IDF1']:.3f}",
               flush=True)
+    if not rows:
+        print("heldout_splits: no split could be scored", file=sys.stderr)
+        return 1
     doc = (f"# Held-out splits of the demo rig\n\nCommand: `python scripts/heldout_splits.py --workspace {a.workspace}"
            f" --model {a.model} --seeds {' '.join(map(str, a.seeds))}"
            + "".join(f" --dataset {d}" for d in a.dataset) + f"` ({time.time() - t0:.0f} s)\n\n"
            f"Model: `{model}`. Each split: the 4 test rooms of `omnitrack synth --preset demo --seed S` (2 visible, a "
            f"thermal and a polarity-switched thermal room, 100 frames each), scored by `omnitrack evaluate` (polar IoU "
-           f"≥ 0.5); AP50 visible / thermal are the means over those rooms.\n\n" + table(rows, a.fail_ap))
+           f"≥ 0.5); AP50 visible / thermal are the means over those rooms.\n\n" + table(rows, a.fail_ap)
+           + ("\nFailed (left out): " + ", ".join(failed) + ".\n" if failed else ""))
     a.out.parent.mkdir(parents=True, exist_ok=True)
     tmp = a.out.with_suffix(".tmp")
     tmp.write_text(doc, encoding="utf-8")
     tmp.replace(a.out)
     print(f"wrote {a.out}")
-    return 0
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

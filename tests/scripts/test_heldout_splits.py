@@ -51,3 +51,24 @@ def test_missing_model_is_one_line_and_exit_1(hs, tmp_path, capsys):
     assert hs.main(["--workspace", str(tmp_path), "--seeds"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no model at" in err[0] and "train-svm" in err[0]
+
+
+def test_modalities_come_from_the_dataset_yaml(hs, tmp_path):
+    (tmp_path / "dataset.yaml").write_text(
+        "format: omnitrack-dataset\nversion: 1\nsequences:\n"
+        "- {name: room_a, split: test, modality: thermal}\n- {name: room_b, split: test, modality: visible}\n")
+    mods = hs.modalities(tmp_path)
+    assert mods == {"room_a": "thermal", "room_b": "visible"}
+    r = hs.split_row("own", _metrics({"room_a": 0.9, "room_b": 0.3}, 0.5), mods)
+    assert r["AP50 thermal"] == pytest.approx(0.9) and r["AP50 visible"] == pytest.approx(0.3)
+
+
+def test_a_failing_split_is_one_line_and_exit_1(hs, tmp_path, capsys):
+    model = tmp_path / "model"
+    model.mkdir()
+    (model / "svm.npz").write_bytes(b"not a model")
+    rc = hs.main(["--workspace", str(tmp_path), "--model", str(model), "--seeds", "--dataset", str(tmp_path / "none"),
+                  "--root", str(tmp_path / "root"), "--out", str(tmp_path / "out.md")])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("heldout_splits:")]
+    assert rc == 1 and len(err) == 2 and "failed" in err[0] and "no split could be scored" in err[1]
+    assert not (tmp_path / "out.md").exists()
