@@ -23,9 +23,11 @@ order; ``--tracker kalman-xy`` runs none of them, so it stays the plain online b
 * :func:`merge_fragments` — a track that ends and a track that starts shortly after (gap ≤ ``merge_gap`` frames,
   overlap ≤ ``merge_overlap``) are one identity when both the first track's forward prediction at the second's
   start and the second's backward prediction at the first's end fall within ``merge_gate`` person sizes (plus
-  ``gate_growth`` per gap frame); pairs are merged cheapest first, each track joining at most one predecessor and
-  one successor; the gap is interpolated in polar coordinates. A person who appears far away, or moves against
-  the first track's motion, is kept apart.
+  ``gate_growth`` per gap frame), or when one of them does, the other falls within ``merge_slack`` times that gate
+  and the two fragments move the same way (their end velocities have a positive dot product: a person who turned
+  during the gap, or whose new track's first rows gave a poor velocity); pairs are merged cheapest first, each
+  track joining at most one predecessor and one successor; the gap is interpolated in polar coordinates. A person
+  who appears far away, or moves against the first track's motion, is kept apart.
 """
 
 from __future__ import annotations
@@ -263,8 +265,9 @@ def merge_fragments(tab, cfg, centre, identity=None) -> np.ndarray:
             gate = min(cfg.merge_gate + cfg.gate_growth * (g - 1), cfg.gate_max)
             fwd = _norm_dist(ia["p1"] + ia["v1"] * gap, ia["b1"], ib["b0"][None], centre, cfg.min_size_px)[0]
             bwd = _norm_dist(ib["p0"] - ib["v0"] * gap, ib["b0"], ia["b1"][None], centre, cfg.min_size_px)[0]
-            if fwd <= gate and bwd <= gate:
-                cost = max(fwd, bwd) + 0.01 * g
+            near, far = min(fwd, bwd), max(fwd, bwd)
+            if far <= gate or (near <= gate and far <= cfg.merge_slack * gate and float(ia["v1"] @ ib["v0"]) > 0):
+                cost = far + 0.01 * g
                 if use_id and ia["s1"].any() and ib["s0"].any():
                     d = float(hellinger(ia["s1"][None], ib["s0"][None])[0, 0])
                     if d > cfg.merge_identity_max:

@@ -120,9 +120,21 @@ def test_no_merge_across_a_real_identity_change(case):
     assert len(out) == len(a) + len(b)
 
 
+@pytest.mark.parametrize("v_start,slack,merged", [(0.08, 1.0, False), (0.08, 2.0, True), (0.16, 2.0, False)])
+def test_merge_slack_takes_a_fragment_whose_own_start_predicts_poorly(v_start, slack, merged):
+    """B starts on A's path (A's forward prediction hits it) but its first rows move faster, so B's backward
+    prediction misses A's end: by 1.44 gates at 0.08 rad / frame, 3.18 gates at 0.16. ``merge_slack`` 2 takes the
+    first and not the second; 1 (both predictions within the gate) takes neither."""
+    a = [(f, 1, 1.0 + 0.02 * f, 250.0) for f in range(0, 20)]
+    b = [(f, 2, 1.5 + v_start * (f - 25) if f < 30 else 1.5 + 5 * v_start + 0.02 * (f - 29), 250.0)
+         for f in range(25, 50)]
+    out = merge_fragments(_tracks(a + b), TrackConfig(merge_slack=slack), CENTRE)
+    assert set(out["track_id"]) == ({1} if merged else {1, 2})
+
+
 def test_offline_config_is_validated():
     for kw in ({"extend_misses": 0}, {"merge_gap": 0}, {"merge_gate": 0.0}, {"extend_min_prob": 1.5},
-               {"merge_overlap": -1}):
+               {"merge_overlap": -1}, {"merge_slack": 0.5}):
         with pytest.raises(ConfigError, match=next(iter(kw))):
             TrackConfig(**kw)
 
