@@ -114,7 +114,7 @@ class TrackConfig:
     merge_gap: int = 30                  # largest gap (frames) between the fragments
     merge_overlap: int = 2               # largest overlap (frames) between the fragments
     merge_gate: float = 1.0              # both predictions within this many person sizes (+ gate_growth per gap frame)
-    merge_slack: float = 2.0             # ... or one of them, the other within this many gates, both fragments moving the same way (1 = both within the gate); five demo-rig splits mean IDF1 0.752 -> 0.759, MOTA 0.697 -> 0.697
+    merge_slack: float = 2.0             # ... or one of them, the other within this many gates, both fragments moving the same way (1 = both within the gate); five demo-rig splits (scripts/heldout_splits.py) mean IDF1 0.752 -> 0.760, MOTA 0.697 unchanged
     merge_identity: float = 1.0          # signature weight ranking merge candidates (frames read); 0 = motion only
     merge_identity_max: float = 0.5      # fragments whose end signatures are further apart than this are not merged
     # --- kalman-xy baseline ---------------------------------------------------------------------------------------
